@@ -97,8 +97,12 @@ def test_known_trials_and_checksums(cmu):
     assert datasets.KNOWN_TRIALS["64_03"] == "golf swing"
     for name, digest in datasets._SHA256.items():
         path = cmu / name.split("_")[0].split(".")[0] / name
-        if path.is_file():  # the shared copies are the originals
-            assert hashlib.sha256(path.read_bytes()).hexdigest() == digest, name
+        if path.is_file():
+            # the shared copies are the originals, some with CRLF line ends turned into LF
+            data = path.read_bytes()
+            crlf = data.replace(b"\r\n", b"\n").replace(b"\n", b"\r\n")
+            digests = {hashlib.sha256(data).hexdigest(), hashlib.sha256(crlf).hexdigest()}
+            assert digest in digests, name
 
 
 def test_synthetic_walk_is_exported():
