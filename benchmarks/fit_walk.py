@@ -46,9 +46,9 @@ def fit_reference(max_iter: int, w_update: str) -> None:
         if value <= TARGET and not reached:
             reached.update(iteration=iteration, seconds=time.perf_counter() - start)
 
-    model = gpdm.GPDM(latent_dim=3, dynamics="linear+rbf", w_update=w_update).fit(
-        Y, init=[X0], max_iter=max_iter, callback=watch
-    )
+    model = gpdm.GPDM(
+        latent_dim=3, learning="map", dynamics="linear+rbf", w_update=w_update, max_iter=max_iter
+    ).fit(Y, X_init=[X0], callback=watch)
     total = time.perf_counter() - start
     # time per evaluation, measured after compilation at the learned state
     s = Structure((Y.shape[0],), DynamicsKernel("linear+rbf"))

@@ -51,9 +51,9 @@ CMU = Path(
 
 
 MODELS = {
-    "MAP lin+RBF": (dict(dynamics="linear+rbf"), (1e-6, 1e6)),
-    "MAP linear": (dict(dynamics="linear"), (1e-6, 1e6)),
-    "bal lin+RBF": (dict(dynamics="linear+rbf", balance="auto"), (1e-6, 1e4)),
+    "MAP lin+RBF": (dict(learning="map", dynamics="linear+rbf"), (1e-6, 1e6)),
+    "MAP linear": (dict(learning="map", dynamics="linear"), (1e-6, 1e6)),
+    "bal lin+RBF": (dict(learning="balanced", dynamics="linear+rbf"), (1e-6, 1e4)),
 }
 
 
@@ -64,7 +64,7 @@ def load_walk() -> tuple[np.ndarray, tuple[str, ...]]:
     return encoder.fit_transform(motion), encoder.channels_
 
 
-def run_gap(Y, start, length, max_iter, two_stage="auto"):
+def run_gap(Y, start, length, max_iter, two_stage_gaps="auto"):
     missing = np.zeros(len(Y), bool)
     missing[start : start + length] = True
     Y_obs = np.where(missing[:, None], np.nan, Y)  # the missing frames' values are never used
@@ -72,9 +72,13 @@ def run_gap(Y, start, length, max_iter, two_stage="auto"):
     fills = {}
     for name, (settings, bounds) in MODELS.items():
         t = time.perf_counter()
-        model = gpdm.GPDM(latent_dim=3, **settings).fit(
-            Y_obs, missing=missing, max_iter=max_iter, hyper_bounds=bounds, two_stage=two_stage
-        )
+        model = gpdm.GPDM(
+            latent_dim=3,
+            max_iter=max_iter,
+            hyper_bounds=bounds,
+            two_stage_gaps=two_stage_gaps,
+            **settings,
+        ).fit(Y_obs, missing=missing)
         fills[name] = model.fill_missing(Y_obs, missing)
         row[name] = rms_error(fills[name], Y, missing)
         row["seconds"] += time.perf_counter() - t

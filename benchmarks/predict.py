@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import gpdm
-from gpdm.predict import trajectory_value_and_grad
+from gpdm.infer import trajectory_value_and_grad
 
 FIT = Path(__file__).resolve().parents[2] / "shared/reference/wang-matlab/walk130"
 
@@ -69,12 +69,12 @@ def best_of(fn, reps: int) -> float:
 
 
 def gradient_ms(model: gpdm.GPDM, X: np.ndarray, x0: np.ndarray, reps: int = 200) -> float:
-    p, spec, _ = model._predictor()
+    p, s = model.state_.predictor, model.state_.dynamics
     with jax.enable_x64(True):
         X, history = jnp.asarray(X), jnp.asarray(x0[None])
 
         def once():
-            jax.block_until_ready(trajectory_value_and_grad(X, p, spec, history))
+            jax.block_until_ready(trajectory_value_and_grad(X, p, s, history))
 
         once()
         return 1e3 * best_of(lambda: [once() for _ in range(reps)], 3) / reps

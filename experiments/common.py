@@ -28,12 +28,12 @@ OUT = ROOT / "docs" / "results"
 #: how the experiments learn a model: name -> (GPDM keyword arguments, hyper_bounds)
 LEARNING = {
     # the paper's MAP learning, in the reference implementation's box
-    "MAP": ({}, (1e-6, 1e6)),
+    "MAP": ({"learning": "map"}, (1e-6, 1e6)),
     # TPAMI's balanced GPDM (dynamics term weighted by D/d), in a box that keeps the noise
     # standard deviations at 1% or more of the latent and scaled-pose spreads
-    "balanced": ({"balance": "auto"}, (1e-6, 1e4)),
+    "balanced": ({"learning": "balanced"}, (1e-6, 1e4)),
     # TPAMI's fixed dynamics hyperparameters (linear+RBF), the rest MAP
-    "fixed alpha": ({"fix_dynamics": TPAMI_ALPHA}, (1e-6, 1e6)),
+    "fixed alpha": ({"learning": "fixed", "fix_dynamics": TPAMI_ALPHA}, (1e-6, 1e6)),
 }
 
 
@@ -46,9 +46,9 @@ def fit(Y, learning: str, max_iter: int, *, bounds=None, **settings) -> gpdm.GPD
     kwargs, box = LEARNING[learning]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gpdm.JitterWarning)
-        return gpdm.GPDM(latent_dim=3, **{**kwargs, **settings}).fit(
-            Y, max_iter=max_iter, hyper_bounds=bounds or box
-        )
+        return gpdm.GPDM(
+            latent_dim=3, max_iter=max_iter, hyper_bounds=bounds or box, **{**kwargs, **settings}
+        ).fit(Y)
 
 
 def load_trial(trial: str = "07_01", rate_divisor: int = 2):

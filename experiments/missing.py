@@ -16,7 +16,7 @@ Measured: the RMS over the missing frames of each frame's error norm over the 62
 (``common.frame_errors``, degrees for angles). Cases: the paper's 50-frame gap; the short
 gaps for which the paper says spline initialisation alone works (10 and 15 frames, at 25%,
 45% and 65% of the walk; single-stage learning there); and the 50-frame gap learned in one
-stage (``two_stage=False``: spline-initialised latents only), where the paper says that
+stage (``two_stage_gaps=False``: spline-initialised latents only), where the paper says that
 fails. The paper reports no error numbers for §3.4, only that both of its Fig. 4 models give
 estimates "visually indistinguishable from the ground truth". Writes ``fig4_missing.png``
 (four channels over time: ground truth, the GPDM estimates, the spline) and ``missing.json``.
@@ -80,7 +80,7 @@ def main(argv=None):
             print(f"gap {row['gap']}: done at {time.perf_counter() - t0:.0f} s", flush=True)
         one_stage = {}
         if not args.quick:  # the paper's gap learned in one stage, from spline-initialised latents
-            row, _, _ = bench.run_gap(Y, *PAPER_GAP, args.max_iter, two_stage=False)
+            row, _, _ = bench.run_gap(Y, *PAPER_GAP, args.max_iter, two_stage_gaps=False)
             one_stage = {name: row[name] for name in bench.MODELS}
 
     print(

@@ -2,23 +2,41 @@
 
     python experiments/run_all.py [--no-run]   # --no-run: only rewrite results.md
 
-Each experiment writes ``docs/results/<name>.json`` (and its figures); the page is built
-from those files only, so every number on it comes from the last run.
+Each experiment writes ``docs/results/<name>.json`` (and its figures). The page is built from
+those files and from ``PAPER``, the published numbers it quotes: every number on it, and every
+comparison its prose states, is computed from the last run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 import common
+import fig3
 import forecast
 import tpami
 
 from gpdm.atomic import atomic_write
+
+#: The published numbers the page quotes, with their source. Everything else on the page is
+#: read from ``docs/results/*.json``.
+PAPER = {
+    # Wang, Fleet & Hertzmann, "Gaussian Process Dynamical Models", NIPS 2005, §3.3: the table
+    # of RMS pose errors of the forecasts (first-order dynamics, RBF map)
+    "forecast": {
+        "mean-prediction": {"linear": 59.69, "rbf": 48.72, "linear+rbf": 36.74},
+        "optimisation": {"linear": 58.32, "rbf": 45.89, "linear+rbf": 31.97},
+    },
+    # NIPS 2005 §3.3: "mean-prediction was used to predict the pose 8 frames ahead"
+    "frames_ahead": 8,
+    # NIPS 2005 Figs. 2-4 and §3.4: 3-D latent spaces
+    "latent_dim": 3,
+}
 
 HERE = Path(__file__).resolve().parent
 #: (script and options, the JSON file it writes)
@@ -30,80 +48,99 @@ EXPERIMENTS = (
     ("missing.py", "missing"),
     ("tpami.py", "tpami"),
 )
+#: the two predictions of the forecasting experiment, in the order of its error tuples
+PREDICTIONS = ("mean-prediction", "optimisation")
+#: Fig. 2's HMC runs: (key in fig2_walk.json, how its dynamics α was set)
+HMC = (("hmc", "fixed"), ("hmc MAP", "MAP"), ("hmc balanced", "balanced"))
 
 
 def load(name: str) -> dict:
+    """The numbers ``docs/results/<name>.json`` holds."""
     return json.loads((common.OUT / f"{name}.json").read_text())
 
 
+def load_all() -> dict[str, dict]:
+    """Every experiment's numbers found in ``docs/results``: ``{JSON name: numbers}``."""
+    return {name: load(name) for _, name in EXPERIMENTS if (common.OUT / f"{name}.json").exists()}
+
+
 def yes(condition: bool) -> str:
+    """A table's verdict: yes, or a bold no."""
     return "yes" if condition else "**no**"
 
 
-def forecast_section(f: dict) -> list[str]:
-    chosen = f["chosen"]
-    results = {
-        s: {k: {kk: tuple(vv) for kk, vv in v.items()} for k, v in r.items()}
-        for s, r in f["results"].items()
+def listing(items) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def which(chosen, among, noun: str) -> str:
+    """The ``chosen`` ones of ``among`` in words: "every ``noun``", "no ``noun``" or a list."""
+    chosen = list(chosen)
+    if not chosen:
+        return f"no {noun}"
+    return f"every {noun}" if len(chosen) == len(among) else listing(chosen)
+
+
+def than(a: float, b: float) -> str:
+    """How ``a`` compares with ``b``: "more than", "as much as" or "less than"."""
+    return "more than" if a > b else "less than" if a < b else "as much as"
+
+
+def power(x: float) -> str:
+    """``x`` as ``1e4`` where it is a power of ten, else as ``:g``."""
+    exponent = round(math.log10(x)) if x > 0 else 0
+    return f"1e{exponent}" if float(f"1e{exponent}") == x else f"{x:g}"
+
+
+def box(bounds) -> str:
+    """A box of hyperparameters, ``[1e-6, 1e6]``."""
+    return f"[{power(bounds[0])}, {power(bounds[1])}]"
+
+
+def inf(value: float | None) -> float:
+    """A distance of ``fig3.json``, where None stands for a non-finite one."""
+    return math.inf if value is None else value
+
+
+def tpami_fits(t: dict) -> tuple[dict, list[str], list[str]]:
+    """The TPAMI experiment's fits ``{"<data> <method>": numbers}``, those with learned α, and
+    those of them that ended with a noise precision (the last α or β) at the box."""
+    fits = {
+        f"{data} {method}": n
+        for data, r in t["results"].items()
+        for method, n in r["methods"].items()
     }
-    ours = {k: results[chosen[k]]["test"][k] for k in forecast.KERNELS}
-    repeat = f["repeat"]["test"]
-    lines = [
-        f"## §3.3 forecasting (`experiments/forecast.py`, {f['seconds']:.0f} s)",
-        "",
-        f"Train frames 0-129; from each test frame t = {f['test_starts'][0]}-"
-        f"{f['test_starts'][1]} predict frame t + 8 (every test frame whose target exists). "
-        f"The latents of the {f['window']} frames ending at t, Y[t-{f['window'] - 1}:t+1], are "
-        "inferred with the model fixed (`infer_latents`: the window is a new sequence, its poses "
-        f"scored with `likelihood={f['likelihood']!r}`), so only frames up to t are used. Then 8 "
-        "steps are mean-predicted (`simulate`), or mean-predicted and optimised with the window's "
-        "latents as fixed history (`optimize_trajectory`); that is "
-        f"`model.forecast(Y[t-{f['window'] - 1}:t+1], 8, optimize=...)`. Error: the Euclidean "
-        "norm over the 62 channels of the predicted pose, RMS "
-        "over the test frames. For each kernel the setting (MAP; balanced, box 1e4; TPAMI's fixed "
-        "α, lin+RBF only) was chosen on a validation split inside the training frames (train 0-99, "
-        "forecast from 100-121): " + ", ".join(f"{k}: {v}" for k, v in chosen.items()) + ".",
-        "",
-        forecast.table(results, chosen, repeat),
-        "",
-        "All settings (mean-prediction / optimisation):",
-        "",
-        "| setting | split | " + " | ".join(forecast.KERNELS) + " |",
-        "|---|---|---|---|---|",
+    learned = [name for name, n in fits.items() if "fix_dynamics" not in n["settings"]]
+    at_box = [
+        name
+        for name in learned
+        if {f"alpha{len(fits[name]['alpha'])}", f"beta{len(fits[name]['beta'])}"}
+        & set(fits[name]["at_bounds"])
     ]
-    for setting, r in results.items():
-        for split in ("validation", "test"):
-            cells = [
-                f"{r[split][k][0]:.2f} / {r[split][k][1]:.2f}" if k in r[split] else "-"
-                for k in forecast.KERNELS
-            ]
-            lines.append(f"| {setting} | {split} | " + " | ".join(cells) + " |")
-    lin, rbf, both = (ours[k] for k in forecast.KERNELS)
-    paper = forecast.PAPER
-    lines += [
+    return fits, learned, at_box
+
+
+def intro(numbers: dict[str, dict]) -> list[str]:
+    """The title and what holds for every experiment."""
+    t = numbers["tpami"]
+    fits, learned, at_box = tpami_fits(t)
+    stopped = [name for name, n in fits.items() if n["n_iter"] >= t["max_iter"]]
+    longest = max(n["seconds"] for n in numbers.values())
+    return [
+        "# Reproducing the paper",
         "",
-        f"Repeating the current pose: {f['repeat']['validation']:.2f} on the validation split, "
-        f"{repeat:.2f} on the test frames.",
-        "",
-        "Targets, on the chosen settings' test numbers:",
-        "",
-        f"- lin+RBF beats RBF beats linear: mean-prediction {yes(both[0] < rbf[0] < lin[0])}, "
-        f"optimisation {yes(both[1] < rbf[1] < lin[1])}.",
-        "- optimisation improves on mean-prediction: "
-        + ", ".join(f"{k} {yes(ours[k][1] < ours[k][0])}" for k in forecast.KERNELS)
-        + ".",
-        f"- every GPDM number beats repeating the pose ({repeat:.2f}): "
-        f"{yes(all(v < repeat for k in ours for v in ours[k]))}.",
-        "- at or below the paper: "
-        + ", ".join(
-            f"{k} {yes(ours[k][0] <= paper['mean-prediction'][k])} / "
-            f"{yes(ours[k][1] <= paper['optimisation'][k])}"
-            for k in forecast.KERNELS
-        )
-        + " (mean-prediction / optimisation).",
+        "Generated by `python experiments/run_all.py` from the numbers the experiments wrote into "
+        "`docs/results/*.json` (one run each, on the CPU machine this project is built on; the "
+        f"longest took {longest:.0f} s). Data: CMU motion capture, encoded `nips62` (angles in "
+        f"degrees) unless said otherwise; {PAPER['latent_dim']}-D latent spaces, as in the paper. "
+        f"In the TPAMI experiment {which(stopped, fits, 'fit')} ran the full `max_iter` "
+        f"iterations and a noise precision ended at the box for {which(at_box, learned, 'fit')} "
+        "with learned α (docs/model.md): where a fit stops at either, its learned-α results "
+        "depend on both, so they are given for the settings named.",
         "",
     ]
-    return lines
 
 
 def fig2_section(w: dict) -> list[str]:
@@ -112,17 +149,18 @@ def fig2_section(w: dict) -> list[str]:
         "",
         "![Fig. 2](results/fig2_walk.png)",
         "",
-        "CMU 07_01 at 60 Hz, 3-D latent space, 500 L-BFGS iterations. Smoothness of the learned "
-        "latent trajectory (the spread is the RMS distance of the points to their mean):",
+        f"CMU 07_01, {w['max_iter']} L-BFGS iterations. Smoothness of the learned latent "
+        "trajectory (the spread is the RMS distance of the points to their mean; a large jump "
+        "is a step over three times the median step):",
         "",
-        "| latent trajectory | mean step / spread | steps > 3× median | longest / median step |",
+        "| latent trajectory | mean step / spread | large jumps | longest / median step |",
         "|---|---|---|---|",
     ]
     rows = (
         ("gplvm", "GPLVM (no dynamics)"),
         ("gpdm", "GPDM, lin+RBF, TPAMI's fixed α"),
         ("gpdm MAP", "GPDM, lin+RBF, MAP α"),
-        ("gpdm balanced", "GPDM, lin+RBF, balanced, box 1e4"),
+        ("gpdm balanced", "GPDM, lin+RBF, balanced"),
     )
     for name, label in rows:
         s = w[name]
@@ -132,16 +170,15 @@ def fig2_section(w: dict) -> list[str]:
         )
     lines += [
         "",
-        "25 HMC samples of 60 steps from the last training point (`model.sample`; fair only as "
-        "far as the chains mixed: see the smallest ESS and the divergences); "
-        '"to data" is the median distance of the points to the nearest training latent point, '
-        "over the spread:",
+        "HMC samples from the last training point (`model.sample`; fair only as far as the "
+        'chains mixed: see the smallest ESS and the divergences); "to data" is the median '
+        "distance of the points to the nearest training latent point, over the spread:",
         "",
         "| dynamics α | seconds | acceptance | divergent | smallest ESS | samples to data "
         "| mean-prediction to data | samples' mean to mean-prediction |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, label in (("hmc", "fixed"), ("hmc MAP", "MAP"), ("hmc balanced", "balanced")):
+    for name, label in HMC:
         h = w[name]
         lines.append(
             f"| {label} | {h['seconds']:.0f} | {h['acceptance']:.2f} | {h['n_divergent']} | "
@@ -155,7 +192,7 @@ def fig2_section(w: dict) -> list[str]:
         "![HMC with learned α](results/fig2_learned_alpha.png)",
         "",
         f"Fig. 2(e): a mean-prediction started {far['start_distance_over_spread']:g} spreads "
-        "from the latent mean has a median distance of its 60 points to the training latents "
+        "from the latent mean has a median distance of its points to the training latents "
         f"of {far['median_distance_to_data_simulated']:.2f}; optimised "
         f"(`optimize_trajectory`), {far['median_distance_to_data_optimised']:.2f}, its log "
         "density going from "
@@ -165,60 +202,39 @@ def fig2_section(w: dict) -> list[str]:
     return lines
 
 
-def missing_section(m: dict) -> list[str]:
-    models = list(m["models"])
-    lines = [
-        f"## §3.4 missing data (`experiments/missing.py`, {m['seconds']:.0f} s)",
-        "",
-        "![Fig. 4](results/fig4_missing.png)",
-        "",
-        "CMU 07_01 at 60 Hz. The frames of a gap are removed, a GPDM is learned with them "
-        "missing (two-stage learning for gaps over 15 frames) and the gap is filled with the "
-        "map's mean at the learned latents (`fill_missing`). Error: RMS over the missing frames "
-        "of each frame's error norm over the 62 channels. MAP models use the reference's box "
-        '[1e-6, 1e6], the balanced one (`balance="auto"`) the box [1e-6, 1e4]; spline and k-NN '
-        "(`benchmarks/baselines.py`, k chosen on the observed frames) are the baselines.",
-        "",
-        "| gap | frames | " + " | ".join(models) + " | spline | k-NN |",
-        "|---|---|" + "---|" * (len(models) + 2),
+def fig2_prose(w: dict) -> list[str]:
+    """Fig. 2 against the paper: smoothness, and whether the HMC samples stay on the data."""
+    gplvm, gpdm = w["gplvm"]["large_jumps"], w["gpdm"]["large_jumps"]
+    stray = {label: w[name]["samples_to_data_over_spread"] for name, label in HMC}
+    near = [f"{label} α ({d:.2f})" for label, d in stray.items() if d < 1]
+    away = [f"{label} α ({d:.2f})" for label, d in stray.items() if d >= 1]
+    sides = [
+        f"{side} one for {listing(labels)}"
+        for side, labels in (("below", near), ("above", away))
+        if labels
     ]
-    for case in m["cases"]:
-        cells = [f"{case[k]:.2f}" for k in (*models, "spline", "k-NN")]
-        lines.append(f"| {case['gap']} | {case['length']} | " + " | ".join(cells) + " |")
-    single = m["single_stage_paper_gap"]
-    lines += [
-        f"| {m['cases'][0]['gap']}, one stage | {m['cases'][0]['length']} | "
-        + " | ".join(f"{single[k]:.2f}" for k in models)
-        + " | | |",
-        "",
-        f"The paper gives no numbers for §3.4, only its claim: {m['paper']['claim']}.",
-        "",
-    ]
-    return lines
+    text = (
+        "**Where we differ.** The latent trajectory of the GPDM with TPAMI's fixed α has "
+        f"{gpdm} large jumps and the GPLVM's {gplvm}: "
+        + (
+            "as in the paper, the GPDM's is the smoother"
+            if gpdm < gplvm
+            else "unlike the paper, the GPDM's is not the smoother"
+        )
+        + ". The paper's learned-α model gives samples that stay on the cycle; the median "
+        f"distance of ours to the data, in spreads, is {' and '.join(sides)}"
+    )
+    if away:
+        text += (
+            "; we think that away from the data the linear term of the kernel takes over (the "
+            f"fits ran {w['max_iter']} iterations)"
+        )
+    return [text + ".", ""]
 
 
-def tpami_section(t: dict) -> list[str]:
-    lines = [
-        "## TPAMI: MAP, balanced and fixed-α learning "
-        f"(`experiments/tpami.py`, {t['seconds']:.0f} s)",
-        "",
-        "![TPAMI](results/tpami.png)",
-        "",
-        "Linear+RBF GPDMs of the walk 07_01 (60 Hz) and of five walks of subject 07 as separate "
-        "sequences (30 Hz), 500 L-BFGS iterations. As in TPAMI Table 1, the signal-to-noise "
-        "ratio and characteristic length scale of each kernel (SNR = sqrt(scale · noise "
-        "precision), CLS = 1/sqrt(inverse width); `gpdm.report.snr_and_length_scales`). The "
-        f"mean-prediction runs {t['horizon_s']:g} s from each sequence's last latent point. "
-        "Over its second half: its spread over the training spread (about 1 on a cycle of the "
-        "data's size), the median distance of its points to the training latents over that "
-        "spread, and its mean step over the mean training step. Over all of it: the steps "
-        "before it first leaves the training latents by more than one spread, and how many "
-        "sequences' predictions never do (medians over the sequences).",
-        "",
-        tpami.table(t["results"]),
-        "",
-    ]
-    return lines
+def check_run(v: dict) -> dict:
+    """A Fig. 3(a) model's numbers when learned with ``check_iter`` iterations."""
+    return next(run for key, run in v.items() if key.startswith("max_iter_"))
 
 
 def fig3_section(g: dict) -> list[str]:
@@ -234,29 +250,27 @@ def fig3_section(g: dict) -> list[str]:
         "prediction returns to itself within "
         f"{walk['periodic_below']:g} spreads at its best lag (the training period is "
         f"{walk['models']['fixed']['linear+rbf']['training_period']} frames). Each model was "
-        "also learned with "
-        f"{walk['check_iter']} instead of {walk['max_iter']} iterations (in brackets), because "
-        "no fit converges.",
+        f"also learned with {walk['check_iter']} instead of {walk['max_iter']} iterations (in "
+        "brackets), to show how much its prediction depends on where L-BFGS stops.",
         "",
         "| learning | kernel | distance to data, last cycle | spread of last cycle "
         "| best period | periodic |",
         "|---|---|---|---|---|---|",
     ]
-    check = f"max_iter_{walk['check_iter']}"
     for setting, kernels in walk["models"].items():
         for kernel, v in kernels.items():
-            c = v[check]
+            c = check_run(v)
             lines.append(
-                f"| {setting} | {kernel} | {v['distance_last_cycle']:.3g} "
-                f"({c['distance_last_cycle']:.3g}) | {v['spread_last_cycle']:.3g} "
-                f"({c['spread_last_cycle']:.3g}) | {v['best_period']} ({c['best_period']}) | "
-                f"{yes(v['periodic'])} ({yes(c['periodic'])}) |"
+                f"| {setting} | {kernel} | {fig3.show(v['distance_last_cycle'])} "
+                f"({fig3.show(c['distance_last_cycle'])}) | {fig3.show(v['spread_last_cycle'])} "
+                f"({fig3.show(c['spread_last_cycle'])}) | {v['best_period']} "
+                f"({c['best_period']}) | {yes(v['periodic'])} ({yes(c['periodic'])}) |"
             )
     lines += [
         "",
         f"(b) Golf swings {', '.join(golf['trials'])} at {golf['fps']:g} Hz "
         f"({'+'.join(map(str, golf['frames']))} frames, {golf['channels']} channels) as "
-        "sequences of one 3-D latent space. For every frame, the nearest latent point of the "
+        "sequences of one latent space. For every frame, the nearest latent point of the "
         "other swings: its median distance (over the spread) and the correlation of the two "
         "frames' phases (arc length in pose space so far over the swing's total); "
         '"pose space" is the same measured on the poses themselves. Roughness is the mean '
@@ -277,17 +291,186 @@ def fig3_section(g: dict) -> list[str]:
     return lines
 
 
+def closes(v: dict) -> bool:
+    """Whether a Fig. 3(a) mean-prediction ends on a closed cycle within a spread of the data."""
+    return v["periodic"] and inf(v["distance_last_cycle"]) < 1
+
+
+def course(v: dict) -> str:
+    """What a Fig. 3(a) mean-prediction does, in words, from its numbers ("near": within a
+    spread of the training latents)."""
+    first, last = inf(v["distance_first_cycle"]), inf(v["distance_last_cycle"])
+    if last < 1:
+        return (
+            "ends on a closed cycle near the data"
+            if v["periodic"]
+            else "stays near the data without closing a cycle"
+        )
+    return "drifts away from the data" if last > first else "ends away from the data"
+
+
+def fig3_prose(g: dict) -> list[str]:
+    """Fig. 3 against the paper: which kernels close a cycle; what aligns the golf swings."""
+    walk, golf = g["walk"], g["golf"]["models"]
+    runs = {  # iterations: {setting: {kernel: numbers}}
+        walk["max_iter"]: walk["models"],
+        walk["check_iter"]: {
+            setting: {kernel: check_run(v) for kernel, v in kernels.items()}
+            for setting, kernels in walk["models"].items()
+        },
+    }
+    fixed = {iters: r["fixed"] for iters, r in runs.items()}
+    contrast = [
+        str(iters)
+        for iters, r in fixed.items()
+        if closes(r["linear+rbf"]) and not closes(r["linear"])
+    ]
+    learned = [
+        (f"{setting} {kernel} ({iters} iterations)", closes(v))
+        for iters, r in runs.items()
+        for setting, kernels in r.items()
+        if setting != "fixed"
+        for kernel, v in kernels.items()
+    ]
+    cycles = [name for name, closed in learned if closed]
+    models = [name for name, v in golf.items() if "fit_seconds" in v]
+    phase = {name: v["phase_correlation"] for name, v in golf.items()}
+    best = max(models, key=phase.get)
+    rough = {name: golf[name]["smoothness"]["roughness"] for name in (*models, "PCA start")}
+    smoother = [f"{n} ({rough[n]:.2f})" for n in models if rough[n] < rough["PCA start"]]
+    rougher = [f"{n} ({rough[n]:.2f})" for n in models if rough[n] >= rough["PCA start"]]
+    if min(phase["pose space"], phase["PCA start"]) >= phase[best]:
+        alignment = (
+            f"that alignment is already in pose space ({phase['pose space']:.3f}) and in the PCA "
+            f"start ({phase['PCA start']:.3f}), at or above every learned model's"
+        )
+    else:
+        alignment = f"the {best} latents align them best ({phase[best]:.3f})"
+    jump = g["golf"]["largest_root_euler_jump_degrees"]
+    return [
+        "**Where we differ.** With TPAMI's fixed α (the Fig. 2 model, and for the linear model "
+        "the same linear scale and noise), "
+        + "; ".join(
+            f"with {iters} iterations linear+RBF {course(r['linear+rbf'])} and linear "
+            f"{course(r['linear'])}"
+            for iters, r in fixed.items()
+        )
+        + " (near: within one spread). The paper's contrast, linear+RBF on a closed cycle near "
+        "the data and linear not, "
+        + (f"holds with {listing(contrast)} iterations" if contrast else "holds with neither")
+        + ". With learned α a closed cycle near the data comes from "
+        f"{which(cycles, learned, 'learned fit')}.",
+        "",
+        f"The phases of nearest points correlate by {min(phase.values()):.3f} or more in every "
+        f"row of the golf table; {alignment}. The roughness of the latent trajectories is below "
+        f"the PCA start's ({rough['PCA start']:.2f}) for {which(smoother, models, 'model')}"
+        + (f" and above it for {listing(rougher)}" if smoother and rougher else "")
+        + f". The golf swings' root Euler angles jump by up to {jump:.0f}° between frames (the "
+        'Euler singularity), so the golf data use `PoseEncoder(root_rotation="rotvec")` '
+        "(docs/mocap.md).",
+        "",
+    ]
+
+
+def chosen_test(f: dict) -> dict:
+    """The test errors ``{kernel: (mean-prediction, optimisation, window reconstruction)}`` of
+    the setting chosen for each kernel."""
+    return {k: f["results"][f["chosen"][k]]["test"][k] for k in forecast.KERNELS}
+
+
+def forecast_table(f: dict) -> str:
+    """The §3.3 table: the paper's errors, ours (the setting chosen per kernel), repeating."""
+    names = {"linear": "linear", "rbf": "RBF", "linear+rbf": "lin+RBF"}
+    ours, repeat = chosen_test(f), f["repeat"]["test"]
+    lines = [
+        "| | " + " | ".join(names[k] for k in forecast.KERNELS) + " |",
+        "|---" * (len(forecast.KERNELS) + 1) + "|",
+    ]
+    for col, what in enumerate(PREDICTIONS):
+        paper = [f"{PAPER['forecast'][what][k]:.2f}" for k in forecast.KERNELS]
+        lines.append(f"| paper, {what} | " + " | ".join(paper) + " |")
+        cells = [f"**{ours[k][col]:.2f}**" for k in forecast.KERNELS]
+        lines.append(f"| **ours, {what}** | " + " | ".join(cells) + " |")
+    lines.append(
+        "| repeat the current pose | "
+        + " | ".join(f"{repeat:.2f}" for _ in forecast.KERNELS)
+        + " |"
+    )
+    return "\n".join(lines)
+
+
+def forecast_section(f: dict) -> list[str]:
+    ours, repeat = chosen_test(f), f["repeat"]["test"]
+    ahead, (first, last) = PAPER["frames_ahead"], f["test_starts"][:2]
+    lines = [
+        f"## §3.3 forecasting (`experiments/forecast.py`, {f['seconds']:.0f} s)",
+        "",
+        f"Train on the first {first} frames; from each test frame t = {first}-{last} predict the "
+        f"pose {ahead} frames ahead, as the paper does (every test frame whose target exists). "
+        f"The latents of the {f['window']} frames ending at t are inferred with the model fixed "
+        "(`infer_latents`: the window is a new sequence, its poses scored with "
+        f"`likelihood={f['likelihood']!r}`), so only frames up to t are used. Then {ahead} "
+        "steps are mean-predicted (`simulate`), or mean-predicted and optimised with the "
+        "window's latents as fixed history (`optimize_trajectory`); that is "
+        f"`model.forecast(window, {ahead}, optimize=...)`. Error: the Euclidean norm over all "
+        "channels of the predicted pose, RMS over the test frames. For each kernel the setting "
+        "(MAP; balanced; TPAMI's fixed α, lin+RBF only) was chosen on a validation split inside "
+        "the training frames: " + ", ".join(f"{k}: {v}" for k, v in f["chosen"].items()) + ".",
+        "",
+        forecast_table(f),
+        "",
+        "All settings (mean-prediction / optimisation):",
+        "",
+        "| setting | split | " + " | ".join(forecast.KERNELS) + " |",
+        "|---|---|" + "---|" * len(forecast.KERNELS),
+    ]
+    for setting, r in f["results"].items():
+        for split in ("validation", "test"):
+            cells = [
+                f"{r[split][k][0]:.2f} / {r[split][k][1]:.2f}" if k in r[split] else "-"
+                for k in forecast.KERNELS
+            ]
+            lines.append(f"| {setting} | {split} | " + " | ".join(cells) + " |")
+    lin, rbf, both = (ours[k] for k in forecast.KERNELS)
+    paper = PAPER["forecast"]
+    lines += [
+        "",
+        f"Repeating the current pose: {f['repeat']['validation']:.2f} on the validation split, "
+        f"{repeat:.2f} on the test frames.",
+        "",
+        "Targets, on the chosen settings' test numbers:",
+        "",
+        f"- lin+RBF beats RBF beats linear: mean-prediction {yes(both[0] < rbf[0] < lin[0])}, "
+        f"optimisation {yes(both[1] < rbf[1] < lin[1])}.",
+        "- optimisation improves on mean-prediction: "
+        + ", ".join(f"{k} {yes(ours[k][1] < ours[k][0])}" for k in forecast.KERNELS)
+        + ".",
+        f"- every GPDM number beats repeating the pose ({repeat:.2f}): "
+        f"{yes(all(v < repeat for k in ours for v in ours[k][:2]))}.",
+        "- at or below the paper: "
+        + ", ".join(
+            f"{k} {yes(ours[k][0] <= paper['mean-prediction'][k])} / "
+            f"{yes(ours[k][1] <= paper['optimisation'][k])}"
+            for k in forecast.KERNELS
+        )
+        + " (mean-prediction / optimisation).",
+        "",
+    ]
+    return lines
+
+
+def reconstruction(r: dict, chosen: dict) -> dict:
+    """``{kernel: window reconstruction error}`` on the test frames, for the ``chosen`` settings."""
+    return {k: r["results"][chosen[k]]["test"][k][2] for k in forecast.KERNELS}
+
+
 def joint_lines(f: dict, j: dict) -> list[str]:
     """The forecasts again with ``infer_latents(likelihood="joint")``, and both likelihoods'
     reconstruction of the windows."""
-    chosen = j["chosen"]
-    cells = [
-        "{:.2f} / {:.2f}".format(*j["results"][chosen[k]]["test"][k][:2]) for k in forecast.KERNELS
-    ]
+    ours = chosen_test(j)
+    cells = ["{:.2f} / {:.2f}".format(*ours[k][:2]) for k in forecast.KERNELS]
     fit = {  # for the same models: the settings chosen with the mean likelihood
-        name: ", ".join(
-            f"{k} {r['results'][f['chosen'][k]]['test'][k][2]:.1f}" for k in forecast.KERNELS
-        )
+        name: ", ".join(f"{k} {e:.1f}" for k, e in reconstruction(r, f["chosen"]).items())
         for name, r in (("mean", f), ("joint", j))
     }
     return [
@@ -295,7 +478,7 @@ def joint_lines(f: dict, j: dict) -> list[str]:
         'likelihood, `infer_latents(likelihood="joint")` (`experiments/forecast.py --likelihood '
         "joint`, "
         f"{j['seconds']:.0f} s; settings chosen on the validation split as above: "
-        + ", ".join(f"{k}: {v}" for k, v in chosen.items())
+        + ", ".join(f"{k}: {v}" for k, v in j["chosen"].items())
         + "), test (mean-prediction / optimisation): "
         + ", ".join(f"{k} {c}" for k, c in zip(forecast.KERNELS, cells, strict=True))
         + ". How well the inferred latents reconstruct the window's own frames (RMS per-frame "
@@ -305,118 +488,224 @@ def joint_lines(f: dict, j: dict) -> list[str]:
     ]
 
 
-INTRO = [
-    "# Reproducing the paper",
-    "",
-    "Generated by `python experiments/run_all.py` from the numbers the experiments wrote into "
-    "`docs/results/*.json` (one run each, on the 2-core CPU machine this project is built on; "
-    "every experiment takes under 5 minutes). Data: CMU motion capture, encoded `nips62` (62 "
-    "channels, angles in degrees) unless said otherwise; 3-D latent spaces. No MAP fit here "
-    "converges: the noise precisions grow until the box or `max_iter` stops them "
-    "(docs/model.md), so learned-α results depend on both and are given for the settings named.",
-    "",
-]
+def joint_prose(f: dict, j: dict) -> str:
+    """What the joint likelihood does to the windows' reconstruction and to the forecasts."""
+    kernels = forecast.KERNELS
+    fit = {name: reconstruction(r, f["chosen"]) for name, r in (("mean", f), ("joint", j))}
+    worse = [k for k in kernels if fit["joint"][k] > fit["mean"][k]]
+    joint, repeat = chosen_test(j), j["repeat"]["test"]
+    behind = [k for k in kernels if min(joint[k][:2]) > repeat]
+    text = (
+        "With the map's full joint likelihood (the exact Eq. 15 inference, above) the windows "
+        "are reconstructed worse than with the mean likelihood for "
+        f"{which(worse, kernels, 'kernel')} and both forecasts are worse than repeating the "
+        f"pose for {which(behind, kernels, 'kernel')}"
+    )
+    if worse:
+        text += "; we think the joint likelihood moves the held-out latents to where σ²_Y is large"
+    return text + ". "
 
 
-def forecast_prose() -> list[str]:
+def forecast_prose(f: dict, j: dict | None) -> list[str]:
+    """§3.3 against the paper, and how the setting chosen on validation does on the test."""
+    kernels, ours = forecast.KERNELS, chosen_test(f)
+    numbers = [f"{k} {what}" for what in PREDICTIONS for k in kernels]
+    below = [
+        f"{k} {what}"
+        for col, what in enumerate(PREDICTIONS)
+        for k in kernels
+        if ours[k][col] <= PAPER["forecast"][what][k]
+    ]
+
+    def test_error(setting: str, kernel: str) -> float:
+        """The mean of a setting's two test errors."""
+        return sum(f["results"][setting]["test"][kernel][:2]) / 2
+
+    def best(kernel: str) -> str:
+        settings = [s for s, r in f["results"].items() if kernel in r["test"]]
+        return min(settings, key=lambda s: test_error(s, kernel))
+
+    missed = [
+        f"{k} ({best(k)} {test_error(best(k), k):.2f}, chosen {f['chosen'][k]} "
+        f"{test_error(f['chosen'][k], k):.2f})"
+        for k in kernels
+        if best(k) != f["chosen"][k]
+    ]
+    improved = [k for k in kernels if ours[k][1] < ours[k][0]]
+    not_improved = [k for k in kernels if k not in improved]
+    text = "**Where we differ.** The paper does not say how it placed the latents of test frames. "
+    if j is not None:
+        text += joint_prose(f, j)
+    text += (
+        f'With `likelihood="mean"` (gpdm\'s default since this experiment; docs/predict.md) our '
+        f"error is at or below the paper's for {which(below, numbers, 'kernel and prediction')}. "
+    )
+    if missed:
+        text += (
+            "The setting chosen on the validation split is not the best on the test frames "
+            f"(mean of the two errors) for {listing(missed)}. "
+        )
+    else:
+        text += "The setting chosen on the validation split is also the best on the test frames. "
+    text += f"Optimisation improves on mean-prediction for {which(improved, kernels, 'kernel')}"
+    if improved and not_improved:
+        text += f" and not for {listing(not_improved)}"
+    text += "."
+    if any(f["chosen"][k] == "fixed alpha" for k in not_improved):
+        text += (
+            " With TPAMI's fixed α the optimised continuation is conditioned on all the "
+            "window's dynamics pairs, and we think their deviations from the learned dynamics "
+            "carry over into it."
+        )
+    return [text, ""]
+
+
+def missing_section(m: dict) -> list[str]:
+    models = list(m["models"])
+    learning = listing(
+        f"{name} (`{', '.join(f'{k}={json.dumps(v)}' for k, v in n['settings'].items())}`, box "
+        f"{box(n['hyper_bounds'])})"
+        for name, n in m["models"].items()
+    )
+    lines = [
+        f"## §3.4 missing data (`experiments/missing.py`, {m['seconds']:.0f} s)",
+        "",
+        "![Fig. 4](results/fig4_missing.png)",
+        "",
+        f"{m['data']}. The frames of a gap are removed, a GPDM is learned with them missing "
+        "(two-stage learning on the long gap, as in the paper) and the gap is filled with the "
+        f"map's mean at the learned latents (`fill_missing`). Error: {m['error']}. The GPDMs: "
+        f"{learning}; spline and k-NN (`benchmarks/baselines.py`, k chosen on the observed "
+        "frames) are the baselines.",
+        "",
+        "| gap | frames | " + " | ".join(models) + " | spline | k-NN |",
+        "|---|---|" + "---|" * (len(models) + 2),
+    ]
+    for case in m["cases"]:
+        cells = [f"{case[k]:.2f}" for k in (*models, "spline", "k-NN")]
+        lines.append(f"| {case['gap']} | {case['length']} | " + " | ".join(cells) + " |")
+    single = m["single_stage_paper_gap"]
+    lines += [
+        f"| {m['cases'][0]['gap']}, one stage | {m['cases'][0]['length']} | "
+        + " | ".join(f"{single[k]:.2f}" for k in models)
+        + " | | |",
+        "",
+        f"The paper gives no numbers for §3.4, only its claim: {m['paper']['claim']}.",
+        "",
+    ]
+    return lines
+
+
+def missing_prose(m: dict) -> list[str]:
+    """§3.4 against the paper: the long gap, one-stage learning and the short gaps."""
+    models = list(m["models"])
+    gap, single = m["cases"][0], m["single_stage_paper_gap"]
+    short = [c for c in m["cases"] if c["length"] < gap["length"]]
+    worse = [f"{k} {single[k]:.2f} against {gap[k]:.2f}" for k in models if single[k] > gap[k]]
+    if len(worse) == len(models):
+        support = "which supports"
+    else:
+        support = "which supports only in part" if worse else "which does not support"
+    everywhere = [k for k in models if all(c[k] < c["spline"] for c in short)]
+    worst = {k: max(short, key=lambda c, k=k: c[k] / c["spline"]) for k in models}
     return [
-        "**Where we differ.** The paper does not say how it placed the latents of test frames. "
-        "With the map's full joint likelihood (the exact Eq. 15 inference, above) the latents "
-        "of the held-out frames, whose poses are unlike the training poses, move to where σ²_Y "
-        "is large: the windows are reconstructed worse and the linear and RBF forecasts get "
-        'worse than repeating the pose. With `likelihood="mean"` (gpdm\'s default since this '
-        "experiment; docs/predict.md) every number is at or below the paper's, but the choice "
-        "made on the validation split is not always the best on the test frames (compare the "
-        "MAP linear row), and optimisation does not always improve mean-prediction. With "
-        "TPAMI's fixed α (noise precision 1e6) the optimised continuation is conditioned on all "
-        "the window's dynamics pairs, and we think their deviations from the learned dynamics "
-        "carry over into it: with only the window's last point held fixed, optimisation gave "
-        "25.77, the mean-prediction's error (a one-off check of the lin+RBF test forecasts, not "
-        "part of the script).",
+        f"**Where we differ.** On the paper's {gap['length']}-frame gap the GPDMs' errors are "
+        + listing(f"{k} {gap[k] / gap['spline']:.0%}" for k in models)
+        + " of the spline's (the paper reports both of its models as visually indistinguishable "
+        "from the truth). Learning in one stage from spline-initialised latents is worse on "
+        f"that gap for {which(worse, models, 'model')}, {support} the paper's two-stage "
+        "scheme. On the shorter gaps the spline is beaten on every gap by "
+        f"{which(everywhere, models, 'model')}; the worst errors over the spline's are "
+        + listing(
+            f"{k} {case[k] / case['spline']:.2f}× (gap {case['gap']})" for k, case in worst.items()
+        )
+        + ".",
         "",
     ]
 
 
-def fig2_prose(w: dict) -> list[str]:
-    stray = {n: w[f"hmc {n}"]["samples_to_data_over_spread"] for n in ("MAP", "balanced")}
+def tpami_section(t: dict) -> list[str]:
+    data = "; ".join(
+        f"the {label}, {listing(r['trials'])}"
+        + (" as separate sequences" if len(r["trials"]) > 1 else "")
+        + f" at {r['fps']:g} Hz ({'+'.join(map(str, r['frames']))} frames)"
+        for label, r in t["results"].items()
+    )
     return [
-        "**Where we differ.** The GPDM's latent trajectory is smooth where the GPLVM's jumps, as "
-        "in the paper. The paper's learned-α model gives samples that stay on the cycle; ours do "
-        f"so with TPAMI's fixed α and, more loosely, with the balanced GPDM. With MAP-learned α "
-        f"({w['max_iter']} iterations) the mean-prediction and the samples leave the "
-        f"data (median distance {stray['MAP']:.2f} spreads, against {stray['balanced']:.2f} "
-        "balanced); "
-        "we think the linear term of the kernel takes over away from the data, so the "
-        "prediction spirals out.",
+        "## TPAMI: MAP, balanced and fixed-α learning "
+        f"(`experiments/tpami.py`, {t['seconds']:.0f} s)",
+        "",
+        "![TPAMI](results/tpami.png)",
+        "",
+        f"Linear+RBF GPDMs of {data}; {t['max_iter']} L-BFGS iterations. As in TPAMI Table 1, "
+        "the signal-to-noise ratio and characteristic length scale of each kernel (SNR = "
+        "sqrt(scale · noise precision), CLS the inverse square root of the inverse width; "
+        "`gpdm.report.snr_and_length_scales`). The mean-prediction runs "
+        f"{t['horizon_s']:g} s from each sequence's last latent point. Over its second half: "
+        "its spread over the training spread (near one on a cycle of the data's size), the "
+        "median distance of its points to the training latents over that spread, and its mean "
+        "step over the mean training step. Over all of it: the steps before it first leaves "
+        "the training latents by more than one spread, and how many sequences' predictions "
+        "never do (medians over the sequences).",
+        "",
+        tpami.table(t["results"]),
         "",
     ]
-
-
-def fig3_prose(g: dict) -> list[str]:
-    walk, golf = g["walk"], g["golf"]["models"]
-    phase = min(v["phase_correlation"] for v in golf.values())
-    rough = {n: golf[n]["smoothness"]["roughness"] for n in ("GPDM balanced", "GPDM MAP", "GPLVM")}
-    jump = g["golf"]["largest_root_euler_jump_degrees"]
-    return [
-        "**Where we differ.** With TPAMI's fixed α (the Fig. 2 model) the paper's contrast holds "
-        f"at {walk['max_iter']} iterations: linear+RBF settles on a closed cycle near the data, "
-        "and the linear model with the same linear scale and noise spirals outward (with "
-        f"{walk['check_iter']} iterations it stays nearer, but still does not close). With "
-        "learned α neither kernel reliably closes a cycle on the data: which one does depends on "
-        "the learning and on the iteration count (the table), as no fit converges.",
-        "",
-        f"The golf swings share one path (the phases of nearest points correlate by {phase:.3f} "
-        "or more in every row of the table), but that alignment is already in pose space and in "
-        "the PCA start; what the GPDM adds measurably is smoothness, and only with balanced "
-        f"learning (roughness {rough['GPDM balanced']:.2f}, against {rough['GPDM MAP']:.2f} "
-        f"for MAP and {rough['GPLVM']:.2f} for the GPLVM). Subject 64's root ry comes close to "
-        f"90°, the Euler singularity, where its rx and rz jump by up to {jump:.0f}° between "
-        'frames, so the golf data use `PoseEncoder(root_rotation="rotvec")` (docs/mocap.md).',
-        "",
-    ]
-
-
-MISSING_PROSE = [
-    "**Where we differ.** The balanced linear+RBF GPDM and the MAP linear GPDM fill the paper's "
-    "50-frame gap far better than the spline; MAP linear+RBF does not (the paper reports both of "
-    "its models as visually indistinguishable from the truth). Learning in one stage from "
-    "spline-initialised latents fails on that gap, which supports the paper's two-stage scheme. "
-    "On short gaps only the balanced model beats the spline everywhere; MAP learning blows up "
-    "on some 15-frame gaps.",
-    "",
-]
 
 
 def tpami_prose(t: dict) -> list[str]:
-    def stays(method: str) -> str:
-        return ", ".join(
-            f"{r['methods'][method]['summary']['stay_on_data']}/{len(r['trials'])}"
-            for r in t["results"].values()
+    """TPAMI's claim against the runs: where MAP, balanced and fixed-α predictions go."""
+    results = t["results"]
+    _, learned, at_box = tpami_fits(t)
+
+    def each(method: str, show) -> list[str]:
+        """``show`` of the method's numbers for each data set."""
+        return [show(r["methods"][method]) for r in results.values()]
+
+    def summary(method: str) -> str:
+        """The method's box, and per data set the sequences that stay and the large jumps."""
+        stays = each(
+            method, lambda n: f"{n['summary']['stay_on_data']}/{len(n['mean_prediction'])}"
+        )
+        jumps = each(method, lambda n: f"{n['summary']['large_jumps']}")
+        bounds = dict.fromkeys(each(method, lambda n: box(n["hyper_bounds"])))
+        return (
+            f"{method}, box {listing(bounds)}: {listing(stays)} stay, {listing(jumps)} large jumps"
         )
 
-    return [
+    def kept(method: str) -> int:
+        """How many sequences' predictions stay on the data, over the data sets."""
+        return sum(r["methods"][method]["summary"]["stay_on_data"] for r in results.values())
+
+    methods = next(iter(results.values()))["methods"]
+    box_effect = kept("balanced 1e4") - kept("balanced 1e6")
+    balance_effect = kept("balanced 1e6") - kept("MAP")
+    steps = each("MAP", lambda n: f"{n['summary']['steps_on_data']:.0f}")
+    text = (
         "**Where we differ.** We do not have TPAMI Table 1's numbers, so only its claim is "
-        "checked. Every learned α ends with its noise precision at the box, so the SNR and "
-        "length scales partly reflect the box (and they move with the iteration count). MAP's "
-        f"mean-predictions leave the walk cycle within a few steps (sequences that stay: "
-        f"{stays('MAP')} for the walk and the five walks), and on the five walks its latent "
-        "trajectories jump. Balanced learning in the box 1e4 and TPAMI's fixed α give smooth "
-        "latent spaces whose predictions stay on a cycle of the data's size "
-        f"({stays('balanced 1e4')} and {stays('fixed alpha')}). The balanced GPDM in the "
-        f"reference's box 1e6 does not ({stays('balanced 1e6')}), so in our runs the box matters "
-        "as much as the balance factor.",
-        "",
-    ]
+        f"checked. A noise precision ends at the box for {which(at_box, learned, 'fit')} with "
+        "learned α"
+        + ("; there the SNR and length scales partly reflect the box" if at_box else "")
+        + f". MAP's mean-predictions leave the data after {listing(steps)} steps on the "
+        f"{listing(results)} (medians over the sequences). Sequences whose prediction stays on the "
+        "data, and large jumps of the latent trajectories, for the "
+        f"{listing(results)}: " + "; ".join(summary(method) for method in methods) + ". So in "
+        f"our runs the box matters {than(box_effect, balance_effect)} the balance factor "
+        "(compare balanced learning in its two boxes with MAP and balanced learning in the "
+        "same box)."
+    )
+    return [text, ""]
 
 
-def page() -> str:
-    f, w, g, t = load("forecast"), load("fig2_walk"), load("fig3"), load("tpami")
-    lines = [*INTRO, *fig2_section(w), *fig2_prose(w), *fig3_section(g), *fig3_prose(g)]
+def page(numbers: dict[str, dict]) -> str:
+    """The results page built from ``numbers`` (as ``load_all`` reads them) and ``PAPER``."""
+    f, w, g, m, t = (numbers[n] for n in ("forecast", "fig2_walk", "fig3", "missing", "tpami"))
+    j = numbers.get("forecast_joint")
+    lines = [*intro(numbers), *fig2_section(w), *fig2_prose(w), *fig3_section(g), *fig3_prose(g)]
     lines += forecast_section(f)
-    if (common.OUT / "forecast_joint.json").exists():
-        lines += joint_lines(f, load("forecast_joint"))
-    lines += forecast_prose()
-    lines += [*missing_section(load("missing")), *MISSING_PROSE]
+    if j is not None:
+        lines += joint_lines(f, j)
+    lines += [*forecast_prose(f, j), *missing_section(m), *missing_prose(m)]
     lines += [*tpami_section(t), *tpami_prose(t)]
     return "\n".join(lines)
 
@@ -429,7 +718,7 @@ def main(argv=None):
         for command, _ in EXPERIMENTS:
             script, *options = command.split()
             subprocess.run([sys.executable, str(HERE / script), *options], check=True)
-    atomic_write(common.ROOT / "docs" / "results.md", page())
+    atomic_write(common.ROOT / "docs" / "results.md", page(load_all()))
 
 
 if __name__ == "__main__":

@@ -10,8 +10,7 @@ import pytest
 from PIL import Image
 
 import gpdm
-from gpdm.cli import main, velocity_mask
-from gpdm.io import load_model
+from gpdm.cli import load_file, main
 from gpdm.progress import ProgressBar
 from gpdm.report import snr_and_length_scales
 
@@ -65,7 +64,7 @@ def test_fit_writes_a_model_that_reproduces_its_objective(work, capsys):
     assert "fitted a 3-D GPDM (linear+rbf dynamics, order 1) to 1 sequence(s) of 30 frames" in out
     assert "8 iterations" in out and "wrote" in out
     assert "objective" in err and "8/8" in err  # the progress bar
-    saved = load_model(work / "a.gpdm")
+    saved = load_file(work / "a.gpdm")
     assert saved.model.n_iter_ == 8
     assert saved.encoder.preset == "nips62"
     assert f"-> {saved.model.neg_log_posterior():.2f}" in out
@@ -97,7 +96,7 @@ def test_fit_settings_from_options(work, capsys):
         work / "b.gpdm",
     )
     assert status == 0, out
-    m = load_model(work / "b.gpdm")
+    m = load_file(work / "b.gpdm")
     model = m.model
     assert (model.latent_dim, model.dynamics, model.order, model.velocity) == (2, "rbf", 2, True)
     assert model.balance == "auto" and m.encoder.preset == "wang50"
@@ -109,9 +108,9 @@ def test_fit_with_rotvec_root_rotation(work, capsys):
     options = ("--root-rotation", "rotvec", "--max-iter", "3", "-o", work / "r.gpdm")
     status, out, _ = _run(capsys, "fit", work / "walk.bvh", *options)
     assert status == 0, out
-    saved = load_model(work / "r.gpdm")
+    saved = load_file(work / "r.gpdm")
     encoder = saved.encoder
-    assert encoder.root_rotation == "rotvec" and saved.metadata["format_version"] == 2
+    assert encoder.root_rotation == "rotvec" and saved.metadata["format_version"] == 3
     Y = encoder.transform(gpdm.mocap.load_bvh(work / "walk.bvh"))
     np.testing.assert_allclose(saved.model.Y_[0] + saved.model.mean_, Y, rtol=0, atol=1e-12)
     euler = gpdm.mocap.PoseEncoder("nips62").fit_transform(gpdm.mocap.load_bvh(work / "walk.bvh"))
@@ -132,7 +131,7 @@ def test_fit_several_pose_matrices_with_a_header(work, capsys):
         work / "c.gpdm",
     )
     assert status == 0 and "2 sequence(s) of 30+30 frames x 62 channels" in out
-    saved = load_model(work / "c.gpdm")
+    saved = load_file(work / "c.gpdm")
     assert saved.encoder is None and saved.channels[0] == "root.tx"
     assert saved.model.dynamics is None
     Y = np.load(work / "walk.npy")
@@ -142,7 +141,7 @@ def test_fit_several_pose_matrices_with_a_header(work, capsys):
 def test_info_reports_hyperparameters_snr_and_length_scales(work, capsys):
     status, out, _ = _run(capsys, "info", work / "w.gpdm")
     assert status == 0
-    model = load_model(work / "w.gpdm").model
+    model = load_file(work / "w.gpdm").model
     a, b = model.alpha_, model.beta_
     assert "1 sequence(s) of 30 frames, D = 62 channels" in out
     assert (
@@ -333,7 +332,7 @@ def test_generate_mean_prediction_to_bvh_reads_back(work, capsys):
     assert "12 generated frames (mean)" in out
     motion = gpdm.mocap.load_bvh(path)
     assert len(motion) == 12 and motion.fps == 60.0
-    saved = load_model(work / "w.gpdm")
+    saved = load_file(work / "w.gpdm")
     X = saved.model.simulate(saved.model.X_[0][-1], 12)
     expected = saved.encoder.inverse_transform(saved.model.reconstruct(X)[0])
     np.testing.assert_allclose(motion.positions(), expected.positions(), atol=1e-6)
@@ -492,7 +491,7 @@ def test_fit_with_a_gap_then_fill_it(work, capsys):
         work / "gap.gpdm",
     )
     assert status == 0, err
-    saved = gpdm.io.load_model(work / "gap.gpdm")
+    saved = load_file(work / "gap.gpdm")
     assert saved.model.missing_[0][10:16].all() and saved.model.missing_[0].sum() == 6
     assert saved.model.alpha_.max() <= 1e4 and saved.model.beta_.max() <= 1e4
     status, out, err = _run(
@@ -518,17 +517,45 @@ def test_fit_with_a_gap_then_fill_it(work, capsys):
     assert "expected LOW:HIGH" in _one_line_error(status, err)
 
 
-def test_velocity_mask_covers_frames_whose_root_velocity_reads_a_gap(work):
-    encoder = gpdm.io.load_model(work / "w.gpdm").encoder
+def test_missing_frames_cover_frames_whose_root_velocity_reads_a_gap(work):
+    encoder = load_file(work / "w.gpdm").encoder
     mask = np.zeros(12, bool)
     mask[5:8] = True
     expected = mask.copy()
     expected[4] = True  # v_4 = p_5 - p_4
-    np.testing.assert_array_equal(velocity_mask(mask, encoder), expected)
+    np.testing.assert_array_equal(encoder.missing_frames(mask), expected)
     end = np.zeros(12, bool)
     end[10] = True  # the last row's velocity is a copy of v_10 = p_11 - p_10
-    np.testing.assert_array_equal(np.flatnonzero(velocity_mask(end, encoder)), [9, 10, 11])
-    np.testing.assert_array_equal(velocity_mask(mask, None), mask)  # pose matrices
+    np.testing.assert_array_equal(np.flatnonzero(encoder.missing_frames(end)), [9, 10, 11])
+    with pytest.raises(gpdm.InputError, match="leaves no frame observed"):
+        encoder.missing_frames(np.arange(12) % 2 == 0)
+
+
+def test_fill_from_python_and_from_the_command_agree(work, capsys):
+    """`fill_missing(..., encoder=)` on encoded motion is what `gpdm fill` does."""
+    args = ("--missing", "10:16", "--max-iter", "10", "-o", work / "same.gpdm")
+    assert _run(capsys, "fit", work / "walk.bvh", *args)[0] == 0
+    status, _, err = _run(
+        capsys,
+        "fill",
+        work / "same.gpdm",
+        work / "walk.bvh",
+        "--missing",
+        "10:16",
+        "-o",
+        work / "same.csv",
+    )
+    assert status == 0, err
+    saved = load_file(work / "same.gpdm")
+    Y = saved.encoder.transform(gpdm.mocap.load_bvh(work / "walk.bvh"))
+    lost = np.zeros(len(Y), bool)
+    lost[10:16] = True
+    filled = saved.model.fill_missing(
+        np.where(lost[:, None], np.nan, Y), lost, encoder=saved.encoder
+    )
+    from_cli = np.loadtxt(work / "same.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(filled, from_cli, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(filled[9, 3:], Y[9, 3:])  # only frame 9's velocity moved
 
 
 def _root(motion) -> np.ndarray:
@@ -540,7 +567,7 @@ def test_fill_a_motion_treats_the_frame_before_the_gap_as_missing(work, capsys):
     status, _, err = _run(capsys, "fit", work / "walk.bvh", *args, "-o", work / "mg.gpdm")
     assert status == 0, err
     np.testing.assert_array_equal(
-        np.flatnonzero(gpdm.io.load_model(work / "mg.gpdm").model.missing_[0]), range(9, 16)
+        np.flatnonzero(load_file(work / "mg.gpdm").model.missing_[0]), range(9, 16)
     )
     status, out, err = _run(
         capsys,
@@ -609,9 +636,31 @@ def test_demo_runs_offline_and_writes_its_files(tmp_path, capsys, monkeypatch):
     for name in names:
         assert str(out_dir / name) in out or name in out
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(names)
-    assert load_model(out_dir / "walk.gpdm").model.n_iter_ == 15
+    assert load_file(out_dir / "walk.gpdm").model.n_iter_ == 15
     assert _motion_frames(out_dir / "generated.bvh") == 40
     with Image.open(out_dir / "walk.gif") as gif:
         assert gif.n_frames == 20 and gif.size == (480, 272)
     with Image.open(out_dir / "latent.png") as png:
         assert png.size == (640, 560)
+
+
+@pytest.mark.parametrize("error", [ValueError("operands could not be broadcast"), KeyError("x")])
+def test_internal_errors_are_reported_as_bugs(work, capsys, monkeypatch, error):
+    """Only user errors exit 2 with one line; anything else is a bug: exit 1 and a traceback."""
+
+    def broken(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(gpdm.report, "format_info", broken)
+    status, _, err = _run(capsys, "info", work / "w.gpdm")
+    assert status == 1
+    assert "Traceback" in err and "please report it" in err.splitlines()[-1]
+
+
+def test_input_errors_from_the_library_exit_2(work, capsys, monkeypatch):
+    def bad(*args, **kwargs):
+        raise gpdm.InputError("X: expected something else")
+
+    monkeypatch.setattr(gpdm.report, "format_info", bad)
+    status, _, err = _run(capsys, "info", work / "w.gpdm")
+    assert _one_line_error(status, err) == "gpdm info: error: X: expected something else"

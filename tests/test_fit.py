@@ -17,7 +17,7 @@ from gpdm.objective import neg_log_posterior_parts
 
 def _free_gradient(model):
     """Gradient of L w.r.t. the learned variables (X, ln α if learned, ln β2, ln β3, ln w)."""
-    s = model._structure([len(x) for x in model.X_], model.missing_, model.w_.size)
+    s = model.state_.structure
     Y = np.concatenate(model.Y_)
 
     def f(X, la, lb, lw):
@@ -32,7 +32,7 @@ def _free_gradient(model):
             np.log(model.w_),
         )
         grads = jax.grad(f, argnums=(0, 1, 2, 3))(*args)
-    if model.fix_dynamics is not False:
+    if model.fix_dynamics is not None:
         grads = grads[:1] + grads[2:]
     return np.concatenate([np.ravel(g) for g in grads])
 
@@ -87,7 +87,7 @@ def test_closed_form_w_step_matches_reference(reference_dir):
 
 def test_closed_form_w_update_lowers_objective():
     Y = loop_sequence(30, 6)
-    model = gpdm.GPDM(w_update="closed_form").fit(Y, max_iter=60, w_every=10)
+    model = gpdm.GPDM(w_update="closed_form", w_every=10).fit(Y, max_iter=60)
     assert model.value_ < model.history_[0]
     assert model.n_iter_ <= 60
 
@@ -146,8 +146,8 @@ def test_progress_and_callback_stop(capsys):
 
 def test_random_init_is_seeded():
     Y = loop_sequence(20, 6)
-    a = gpdm.GPDM().fit(Y, init="random", seed=3, max_iter=5)
-    b = gpdm.GPDM().fit(Y, init="random", seed=3, max_iter=5)
-    c = gpdm.GPDM().fit(Y, init="random", seed=4, max_iter=5)
+    a = gpdm.GPDM(init="random").fit(Y, seed=3, max_iter=5)
+    b = gpdm.GPDM(init="random", seed=3).fit(Y, max_iter=5)
+    c = gpdm.GPDM(init="random").fit(Y, seed=4, max_iter=5)
     np.testing.assert_array_equal(a.X_[0], b.X_[0])
     assert not np.array_equal(a.X_[0], c.X_[0])

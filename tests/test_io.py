@@ -35,7 +35,7 @@ def test_round_trip_of_a_fitted_model_is_exact(tmp_path, walk_model):
     path = tmp_path / "walk.gpdm"
     save_model(path, model, encoder)
     loaded = load_model(path)
-    m = loaded.model
+    m = gpdm.GPDM.from_fitted(loaded.state)
     assert m.neg_log_posterior() == model.neg_log_posterior()
     assert m.value_ == model.value_
     for name in ("alpha_", "beta_", "w_", "mean_", "history_"):
@@ -59,9 +59,10 @@ def test_round_trip_of_a_fitted_model_is_exact(tmp_path, walk_model):
     [
         dict(dynamics="rbf", order=2, ard=True, velocity=True, dt=0.5),
         dict(dynamics=None, w_prior_variance=None),
-        dict(dynamics="linear", balance="auto", fix_dynamics=(0.5, 100.0), fix_beta1=False),
+        dict(dynamics="linear", learning="fixed", fix_dynamics=(0.5, 100.0), fix_beta1=False),
+        dict(dynamics="linear", balance="auto", hyper_bounds=(1e-3, 1e3), max_iter=7),
     ],
-    ids=["rbf-order2-ard-velocity", "gplvm", "linear-balanced-fixed"],
+    ids=["rbf-order2-ard-velocity", "gplvm", "linear-fixed", "linear-balanced"],
 )
 def test_round_trip_keeps_every_setting(tmp_path, settings):
     rng = np.random.default_rng(0)
@@ -73,12 +74,12 @@ def test_round_trip_keeps_every_setting(tmp_path, settings):
     model = gpdm.GPDM.from_state(Y, X, alpha, [1.5, 0.7, 20.0], rng.uniform(0.5, 2, 6), **settings)
     save_model(tmp_path / "m.gpdm", model, channels=[f"c{i}" for i in range(6)])
     loaded = load_model(tmp_path / "m.gpdm")
-    assert loaded.model.neg_log_posterior() == model.neg_log_posterior()
+    assert gpdm.GPDM.from_fitted(loaded.state).neg_log_posterior() == model.neg_log_posterior()
     for name, value in settings.items():
-        got = getattr(loaded.model, name)
+        got = getattr(gpdm.GPDM.from_fitted(loaded.state), name)
         assert (tuple(got) if isinstance(value, tuple) else got) == value, name
     assert loaded.encoder is None and loaded.channels == tuple(f"c{i}" for i in range(6))
-    assert [x.shape for x in loaded.model.X_] == [(9, 2), (7, 2)]
+    assert [x.shape for x in gpdm.GPDM.from_fitted(loaded.state).X_] == [(9, 2), (7, 2)]
 
 
 def test_missing_masks_round_trip(tmp_path):
@@ -90,7 +91,7 @@ def test_missing_masks_round_trip(tmp_path):
         Y, X, [0.1, 1.0, 0.9, 5.0], [1.0, 1.0, 10.0], np.ones(6), missing=[mask]
     )
     save_model(tmp_path / "m.gpdm", model)
-    loaded = load_model(tmp_path / "m.gpdm").model
+    loaded = gpdm.GPDM.load(tmp_path / "m.gpdm")
     np.testing.assert_array_equal(loaded.missing_[0], mask)
     assert loaded.neg_log_posterior() == model.neg_log_posterior()
 
@@ -109,7 +110,7 @@ def test_file_is_a_zip_of_json_and_plain_npy_arrays(tmp_path, walk_model):
     assert {"alpha.npy", "beta.npy", "w.npy", "Y/0.npy", "X/0.npy", "encoder/mean.npy"} <= set(
         names
     )
-    assert meta["format"] == "gpdm-model" and meta["format_version"] == 1  # no rotvec encoder
+    assert meta["format"] == "gpdm-model" and meta["format_version"] == FORMAT_VERSION == 3
     assert meta["gpdm_version"] == gpdm.__version__
     assert meta["settings"]["dynamics"] == "linear+rbf"
     assert meta["encoder"]["preset"] == "wang50" and meta["encoder"]["root_rotation"] == "euler"
@@ -258,14 +259,14 @@ def test_loop_sequence_model_round_trip(tmp_path):
     model = gpdm.GPDM(latent_dim=2, order=2).fit(Y, max_iter=5)
     save_model(tmp_path / "loop.gpdm", model)
     loaded = load_model(tmp_path / "loop.gpdm")
-    assert loaded.model.neg_log_posterior() == model.neg_log_posterior()
-    assert loaded.model.order == 2 and loaded.channels is None
+    assert gpdm.GPDM.from_fitted(loaded.state).neg_log_posterior() == model.neg_log_posterior()
+    assert gpdm.GPDM.from_fitted(loaded.state).order == 2 and loaded.channels is None
 
 
 def test_loaded_model_predicts_as_the_saved_one(tmp_path, walk_model):
     model, encoder = walk_model
     save_model(tmp_path / "walk.gpdm", model, encoder)
-    loaded = load_model(tmp_path / "walk.gpdm").model
+    loaded = gpdm.GPDM.load(tmp_path / "walk.gpdm")
     X = model.simulate(model.X_[0][-1], 5)
     np.testing.assert_array_equal(loaded.simulate(model.X_[0][-1], 5), X)
     for a, b in zip(loaded.reconstruct(X), model.reconstruct(X), strict=True):
@@ -305,7 +306,7 @@ def test_rotvec_encoder_round_trips(tmp_path, turning_walk):
     save_model(path, model, encoder)
     with zipfile.ZipFile(path) as archive:
         meta = json.loads(archive.read("gpdm.json"))
-    assert meta["format_version"] == 2 == FORMAT_VERSION
+    assert meta["format_version"] == 3 == FORMAT_VERSION
     assert meta["encoder"]["root_rotation"] == "rotvec"
     loaded = load_model(path).encoder
     assert loaded.root_rotation == "rotvec"
@@ -318,12 +319,47 @@ def test_rotvec_encoder_round_trips(tmp_path, turning_walk):
     assert np.abs(euler.inverse_transform(Y).frames - a.frames).max() > 10.0
 
 
-def test_files_without_root_rotation_load_as_euler(tmp_path, saved, walk_model):
+#: the model settings a format-1 or -2 file stored (gpdm 0.1 before the settings object)
+OLD_SETTINGS = dict(
+    latent_dim=3,
+    dynamics="linear+rbf",
+    order=1,
+    velocity=False,
+    dt=1.0,
+    ard=False,
+    balance=1.0,
+    w_prior_variance=1e6,
+    fix_beta1=True,
+    fix_dynamics=False,
+    w_update="gradient",
+    alpha_init=None,
+    beta_init=None,
+)
+
+
+def _as_version_1(meta, **settings):
+    meta["encoder"].pop("root_rotation")
+    meta.update(format_version=1, settings={**OLD_SETTINGS, **settings})
+
+
+def test_format_1_files_load(tmp_path, saved, walk_model):
+    """Version-1 files: an Euler encoder, the model settings of their time, today's defaults."""
     old = tmp_path / "old.gpdm"
-    _rewrite(saved, old, lambda m: m["encoder"].pop("root_rotation"))
+    _rewrite(saved, old, _as_version_1)
     loaded = load_model(old)
     assert loaded.metadata["format_version"] == 1
     assert loaded.encoder.root_rotation == "euler" and loaded.encoder.root_reference_ is None
+    settings = loaded.state.settings
+    assert settings.method == "map" and settings.hyper_bounds == (1e-6, 1e6)
+    assert gpdm.GPDM.from_fitted(loaded.state).neg_log_posterior() == pytest.approx(
+        walk_model[0].neg_log_posterior(), rel=1e-12
+    )
+    fixed = tmp_path / "fixed.gpdm"
+    _rewrite(saved, fixed, lambda m: _as_version_1(m, fix_dynamics=list(walk_model[0].alpha_)))
+    assert load_model(fixed).state.settings.method == "fixed"
+    balanced = tmp_path / "balanced.gpdm"
+    _rewrite(saved, balanced, lambda m: _as_version_1(m, balance="auto"))
+    assert load_model(balanced).state.settings.method == "balanced"
     model, encoder = walk_model
     Y = model.Y_[0] + model.mean_
     np.testing.assert_array_equal(

@@ -10,6 +10,7 @@ import pytest
 from synthetic import loop_sequence
 
 import gpdm
+from gpdm.fit import initial_latents
 from gpdm.init import interpolate_in_time, pca_latents
 from gpdm.objective import Structure, neg_log_posterior_parts
 from gpdm.validate import make_kernel
@@ -73,8 +74,7 @@ def test_no_missing_frames_fits_exactly_as_without_a_mask():
 def test_missing_latents_start_on_a_spline_through_the_pca_of_observed_frames():
     Y = loop_sequence(30, 6)
     mask = _gap(30, 10, 6)
-    model = gpdm.GPDM()
-    X0 = model._initial_latents("pca", Y - Y[~mask].mean(0), [30], 3, 0, [mask])
+    X0 = initial_latents(gpdm.Settings(), Y - Y[~mask].mean(0), [30], [mask], None)
     np.testing.assert_allclose(X0[~mask], pca_latents(Y[~mask] - Y[~mask].mean(0), 3))
     np.testing.assert_allclose(X0, interpolate_in_time(X0, mask))
 
@@ -83,8 +83,8 @@ def test_fill_beats_spline_on_a_20_frame_gap_and_keeps_observed_frames():
     Y = _walk()
     mask = _gap(len(Y), 50, 20)
     Y_lost = np.where(mask[:, None], np.nan, Y)  # NaN is fine in missing frames
-    model = gpdm.GPDM(balance="auto").fit(
-        Y_lost, missing=mask, max_iter=150, hyper_bounds=(1e-6, 1e4)
+    model = gpdm.GPDM(learning="balanced", hyper_bounds=(1e-6, 1e4)).fit(
+        Y_lost, missing=mask, max_iter=150
     )
     filled = model.fill_missing(Y_lost, mask)
     np.testing.assert_array_equal(filled[~mask], Y[~mask])
@@ -101,11 +101,11 @@ def test_two_stage_learning_holds_the_first_stages_hyperparameters():
     Y = loop_sequence(40, 6)
     mask = _gap(40, 12, 18)  # longer than TWO_STAGE_GAP: two stages by default
     model = gpdm.GPDM().fit(Y, missing=mask, max_iter=60)
-    first = gpdm.GPDM().fit(Y[::2], missing=mask[::2], max_iter=60, two_stage=False)
+    first = gpdm.GPDM(two_stage_gaps=False).fit(Y[::2], missing=mask[::2], max_iter=60)
     np.testing.assert_array_equal(model.alpha_, first.alpha_)
     np.testing.assert_array_equal(model.beta_, first.beta_)
     np.testing.assert_array_equal(model.w_, first.w_)
-    one = gpdm.GPDM().fit(Y, missing=mask, max_iter=60, two_stage=False)
+    one = gpdm.GPDM(two_stage_gaps=False).fit(Y, missing=mask, max_iter=60)
     assert not np.array_equal(one.alpha_, model.alpha_)
 
 
@@ -141,7 +141,10 @@ def test_fill_a_new_sequence_under_a_learned_model():
             lambda Y: gpdm.GPDM().fit(np.where(_gap(30, 0, 2)[:, None], np.nan, Y)),
             r"NaN/inf entries in observed frames",
         ),
-        (lambda Y: gpdm.GPDM().fit(Y, missing=_gap(30, 3, 20), two_stage="yes"), r"two_stage"),
+        (
+            lambda Y: gpdm.GPDM(two_stage_gaps="yes").fit(Y, missing=_gap(30, 3, 20)),
+            r"two_stage_gaps",
+        ),
         (lambda Y: gpdm.GPDM().fit(Y, max_iter=5).fill_missing(Y, None), r"missing: expected a"),
     ],
 )

@@ -14,8 +14,10 @@ from synthetic import loop_sequence
 
 import gpdm
 import gpdm.model
-from gpdm import predict
+import gpdm.state
+from gpdm import infer, predict
 from gpdm.kernels import DynamicsKernel
+from gpdm.optimize import minimize_points
 
 
 def _close(actual, ref, rel):
@@ -62,13 +64,15 @@ def test_minimize_points_reports_its_optimum():
         return (jnp.sum(R**2 * jnp.array([1.0, 10.0])), 0.0), 2 * R * jnp.array([1.0, 10.0])
 
     with jax.enable_x64(True):
-        opt = predict.minimize_points(value_and_grad, np.zeros((2, 2)), max_iter=100)
+        opt = minimize_points(value_and_grad, np.zeros((2, 2)), max_iter=100)
     np.testing.assert_allclose(opt.X, target, atol=1e-6)
     assert opt.converged and 1 <= opt.n_iter <= 100
     assert opt.value < 1e-10 < opt.start_value == pytest.approx(1 + 40 + 0.25 + 90)
 
 
-def _random_model(rng, dynamics, order, velocity, ard=False, missing=None, N=14, D=4, d=2):
+def _random_model(
+    rng, dynamics, order, velocity, ard=False, missing=None, N=14, D=4, d=2, balance=None
+):
     X = np.cumsum(0.4 * rng.standard_normal((N, d)), axis=0)
     Y = np.tanh(X @ rng.standard_normal((d, D))) + 0.1 * rng.standard_normal((N, D))
     kernel = DynamicsKernel(dynamics, order, ard)
@@ -88,6 +92,7 @@ def _random_model(rng, dynamics, order, velocity, ard=False, missing=None, N=14,
         velocity=velocity,
         ard=ard,
         dt=0.5,
+        balance=balance,
     )
     return model, kernel
 
@@ -208,12 +213,12 @@ def test_one_step_density_is_the_eq_17_18_gaussian(velocity):
 
 
 def _new_sequence_objective(model, X_new, Y_new, mask=None):
-    """``predict.new_sequence_nll`` for a model's learned state (asserting no jitter)."""
-    p, spec, s = model._predictor()
+    """``infer.new_sequence_nll`` for a model's learned state (asserting no jitter)."""
+    p, spec, s = model.state_.predictor, model.state_.dynamics, model.state_.structure
     Yc = Y_new - model.mean_
     observed = None if mask is None else tuple(int(i) for i in np.flatnonzero(~mask))
     with jax.enable_x64(True):
-        (value, jitter), _ = predict.new_sequence_value_and_grad(
+        (value, jitter), _ = infer.new_sequence_value_and_grad(
             X_new, p, spec, Yc if mask is None else Yc[~mask], observed, s.balance, "joint"
         )
     assert float(jitter) == 0
@@ -224,8 +229,7 @@ def _new_sequence_objective(model, X_new, Y_new, mask=None):
 def test_new_sequence_objective_is_the_joint_objective(order, balance):
     """infer_latents' objective = L(training + new, full kernel matrices) - L(training)."""
     rng = np.random.default_rng(order)
-    model, _ = _random_model(rng, "linear+rbf", order, order == 2)
-    model.balance = balance
+    model, _ = _random_model(rng, "linear+rbf", order, order == 2, balance=balance)
     Y_new = model.Y_[0][:9] + model.mean_ + 0.05 * rng.standard_normal((9, 4))
     X_new = model.X_[0][:9] + 0.1 * rng.standard_normal((9, 2))
     mask = np.zeros(9, bool)
@@ -296,13 +300,13 @@ def test_infer_latents_of_a_training_sequence(loop_model):
     gappy = m.infer_latents(Y, missing=mask)
     assert np.max(np.abs(gappy - X)) < 0.05 * spread
     # the default start (nearest training latents) is the learned latents themselves
-    np.testing.assert_array_equal(predict.nearest_latents(m.Y_[0], None, m.Y_[0], X, m.w_), X)
+    np.testing.assert_array_equal(infer.nearest_latents(m.Y_[0], None, m.Y_[0], X, m.w_), X)
 
 
 def test_infer_latents_lowers_the_joint_objective(loop_model):
     m = loop_model
     Y_new = loop_sequence(40, 8, seed=4, phase=0.3)[:24]  # the training speed, a new phase
-    X0 = predict.nearest_latents(Y_new - m.mean_, None, m.Y_[0], m.X_[0], m.w_)
+    X0 = infer.nearest_latents(Y_new - m.mean_, None, m.Y_[0], m.X_[0], m.w_)
     X = m.infer_latents(Y_new, likelihood="joint")
     assert _new_sequence_objective(m, X, Y_new) < _new_sequence_objective(m, X0, Y_new) - 1.0
     err_init = np.sqrt(np.mean((m.reconstruct(X0)[0] - Y_new) ** 2))
@@ -312,8 +316,7 @@ def test_infer_latents_lowers_the_joint_objective(loop_model):
 
 def test_mean_likelihood_is_its_closed_form(loop_model):
     """likelihood="mean": -ln N(Ỹ W | μ_Y(X̃) W, β3⁻¹ I) - T Σ ln w + b · (unit prior), GPLVM."""
-    m = _rebuilt(loop_model, None, dynamics=None)
-    m.balance = 1.7
+    m = _rebuilt(loop_model, None, dynamics=None, balance=1.7)
     rng = np.random.default_rng(3)
     X_new = m.X_[0][:7] + 0.1 * rng.standard_normal((7, 3))
     Yc = m.Y_[0][:7] + 0.05 * rng.standard_normal((7, 8))
@@ -327,15 +330,15 @@ def test_mean_likelihood_is_its_closed_form(loop_model):
         - 7 * np.sum(np.log(m.w_))
         + 1.7 * (0.5 * np.sum(X_new**2) + 0.5 * X_new.size * math.log(2 * math.pi))
     )
-    p, spec, s = m._predictor()
+    p, spec, s = m.state_.predictor, m.state_.dynamics, m.state_.structure
     with jax.enable_x64(True):
-        (value, _), _ = predict.new_sequence_value_and_grad(
+        (value, _), _ = infer.new_sequence_value_and_grad(
             X_new, p, spec, Yc, None, s.balance, "mean"
         )
     assert float(value) == pytest.approx(expected, rel=1e-8)  # K_Y is ill-conditioned
     bad = r"likelihood: expected one of 'mean', 'joint', got 'Mean'"
     with pytest.raises(ValueError, match=bad):
-        predict.new_sequence_nll(X_new, p, spec, Yc, None, s.balance, "Mean")
+        infer.new_sequence_nll(X_new, p, spec, Yc, None, s.balance, "Mean")
 
 
 def test_mean_likelihood_keeps_unfamiliar_poses_where_the_map_explains_them(loop_model):
@@ -391,12 +394,16 @@ def test_factorisations_are_computed_once_per_state(loop_model, monkeypatch):
 # ----------------------------------------------------------------- bad input
 
 
-@pytest.fixture
-def no_work(monkeypatch):
-    def boom(*args, **kwargs):
-        raise AssertionError("the training kernels were factorised before the input was checked")
+def _forbid_work(monkeypatch):
+    """Make every JAX computation of a prediction or inference fail loudly."""
 
-    monkeypatch.setattr(gpdm.model, "build_predictor", boom)
+    def boom(*args, **kwargs):
+        raise AssertionError("JAX work started before the input was checked")
+
+    monkeypatch.setattr(gpdm.state, "build_predictor", boom)
+    for name in ("simulate_jit", "reconstruct_jit", "next_point_jit", "trajectory_log_density_jit"):
+        monkeypatch.setattr(gpdm.model, name, boom)
+    monkeypatch.setattr(gpdm.infer, "minimize_points", boom)
 
 
 def _bad_calls(m, gplvm, order2):
@@ -446,9 +453,10 @@ def _bad_calls(m, gplvm, order2):
     ]
 
 
-def test_bad_input_fails_before_any_work(loop_model, no_work):
+def test_bad_input_fails_before_any_work(loop_model, monkeypatch):
     gplvm = _rebuilt(loop_model, None, dynamics=None)
     order2 = _rebuilt(loop_model, [0.1, 1, 0.9, np.e], order=2)
+    _forbid_work(monkeypatch)
     for call, match in _bad_calls(loop_model, gplvm, order2):
         with pytest.raises(ValueError, match=match):
             call()
@@ -462,16 +470,21 @@ def test_gplvm_reconstructs_and_infers(loop_model):
     assert X.shape == (10, 3) and np.max(np.abs(X - m.X_[0][:10])) < 0.1
 
 
-def test_prediction_follows_a_change_of_settings():
-    """The cached factorisation is rebuilt when a setting it depends on changes."""
+def test_learned_state_is_frozen_and_predictions_follow_it():
+    """A fitted model answers from its state: settings changed later and writes into the
+    learned arrays cannot give stale or mixed answers."""
     from synthetic import loop_sequence
 
     model = gpdm.GPDM().fit(loop_sequence(30, 6), max_iter=20)
     x0 = model.X_[0][-1]
     before = model.simulate(x0, 5)
-    model.velocity = True
-    after = model.simulate(x0, 5)
-    assert not np.allclose(before, after)
+    for array in (model.X_[0], model.Y_[0], model.alpha_, model.beta_, model.w_, model.mean_):
+        with pytest.raises(ValueError, match="read-only"):
+            array[...] *= 1.5
+    model.X_.append(np.zeros((3, 3)))  # a list the caller owns: the state is untouched
+    model.velocity = True  # a setting for the next fit, not for this state
+    np.testing.assert_array_equal(model.simulate(x0, 5), before)
+    assert len(model.X_) == 1 and model.state_.settings.velocity is False
     fresh = gpdm.GPDM.from_state(
         [y + model.mean_ for y in model.Y_],
         model.X_,
@@ -481,4 +494,6 @@ def test_prediction_follows_a_change_of_settings():
         mean=model.mean_,
         velocity=True,
     )
-    np.testing.assert_allclose(after, fresh.simulate(x0, 5), rtol=1e-12)
+    assert not np.allclose(before, fresh.simulate(x0, 5))
+    refit = model.fit(loop_sequence(30, 6), max_iter=20)
+    assert refit.state_.settings.velocity is True

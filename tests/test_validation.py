@@ -8,7 +8,7 @@ import pytest
 from synthetic import loop_sequence
 
 import gpdm
-import gpdm.model
+import gpdm.fit
 import gpdm.objective
 from gpdm.fit import fit_map
 from gpdm.objective import Structure
@@ -23,7 +23,7 @@ def no_jax(monkeypatch):
         raise AssertionError("JAX work started before the input was checked")
 
     monkeypatch.setattr(gpdm.objective, "parts_jit", boom)
-    monkeypatch.setattr(gpdm.model, "fit_map", boom)
+    monkeypatch.setattr(gpdm.fit, "fit_map", boom)
 
 
 Y = loop_sequence(12, 5)
@@ -53,7 +53,7 @@ def _nlp(Y_list=Y, X_list=None, **kw):
         (lambda: gpdm.GPDM().fit([Y, Y * np.inf]), r"Y\[1\]: expected finite values"),
         (lambda: gpdm.GPDM(latent_dim=5).fit(Y), r"latent_dim: expected 1 <= latent_dim < D = 5"),
         (lambda: gpdm.GPDM(latent_dim=0).fit(Y), r"latent_dim"),
-        (lambda: gpdm.GPDM(latent_dim=2.5).fit(Y), r"latent_dim: expected a positive integer"),
+        (lambda: gpdm.GPDM(latent_dim=2.5).fit(Y), r"latent_dim: expected an integer >= 1"),
         (lambda: gpdm.GPDM(dynamics="gaussian").fit(Y), r"dynamics: expected one of 'rbf'"),
         (lambda: gpdm.GPDM(order=3).fit(Y), r"order: expected 1 or 2, got 3"),
         (lambda: gpdm.GPDM().fit([Y, Y[:, :4]]), r"Y: all sequences need the same number"),
@@ -67,9 +67,9 @@ def _nlp(Y_list=Y, X_list=None, **kw):
         (lambda: gpdm.GPDM(alpha_init=(1, 1, -1, 1)).fit(Y), r"alpha_init: expected positive"),
         (lambda: gpdm.GPDM(beta_init=(1, 1)).fit(Y), r"beta_init: expected 3 values"),
         (lambda: gpdm.GPDM().fit(Y, max_iter=0), r"max_iter: expected an integer >= 1, got 0"),
-        (lambda: gpdm.GPDM().fit(Y, init="spectral"), r"init: expected 'pca', 'random'"),
-        (lambda: gpdm.GPDM().fit(Y, init=[np.zeros((11, 3))]), r"init: expected latent arrays"),
-        (lambda: gpdm.GPDM().fit(Y, hyper_bounds=(1.0, 0.5)), r"hyper_bounds"),
+        (lambda: gpdm.GPDM(init="spectral").fit(Y), r"init: expected one of 'pca', 'random'"),
+        (lambda: gpdm.GPDM().fit(Y, X_init=[np.zeros((11, 3))]), r"X_init: expected latent arrays"),
+        (lambda: gpdm.GPDM(hyper_bounds=(1.0, 0.5)).fit(Y), r"hyper_bounds"),
         (
             lambda: gpdm.GPDM(w_prior_variance=None).fit(np.c_[Y, np.ones(12)]),
             r"Y: channels \[5\] are constant",
@@ -134,5 +134,5 @@ def test_fit_map_rejects_a_non_finite_start_and_unknown_w_update():
     with jax.enable_x64(True):  # fit_map is internal: GPDM.fit provides this context
         with pytest.raises(gpdm.CholeskyError, match="not finite at the initial point"):
             fit_map(*args)
-        with pytest.raises(ValueError, match="w_update: expected 'gradient', 'closed_form'"):
+        with pytest.raises(ValueError, match="w_update: expected one of 'gradient', 'closed_form'"):
             fit_map(*args, w_update="closed-form")

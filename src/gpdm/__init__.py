@@ -8,11 +8,12 @@ the parameters of both mappings marginalised out.
 import importlib
 
 from . import datasets, io, mocap
+from .errors import InputError, NotFittedError
 from .linalg import CholeskyError, JitterWarning
 from .model import GPDM
 from .objective import neg_log_posterior
-
-__version__ = "0.1.0"
+from .settings import Settings
+from .version import __version__
 
 
 def __getattr__(name: str):
@@ -25,7 +26,10 @@ def __getattr__(name: str):
 __all__ = [
     "GPDM",
     "CholeskyError",
+    "InputError",
     "JitterWarning",
+    "NotFittedError",
+    "Settings",
     "__version__",
     "datasets",
     "io",

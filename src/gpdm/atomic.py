@@ -3,14 +3,17 @@
 Every writer in gpdm (model files, motion files, pictures, animations) writes to a temporary
 file in the target folder and moves it onto the target with `os.replace` only when writing
 succeeded; on any exception, Ctrl-C included, the temporary file is removed. The result has
-ordinary permissions (``0o666`` less the umask), not ``mkstemp``'s private ``0o600``.
+ordinary permissions (``0o666`` less the umask), not ``mkstemp``'s private ``0o600``: the
+temporary file is created with mode ``0o666`` and the kernel applies the umask. The umask is
+never read, because reading it means setting it, which changes it for every thread of the
+process for a moment.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,16 +24,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
-    )
-    os.close(fd)
+    tmp = _new_file_next_to(path)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())
-        yield Path(tmp)
+        yield tmp
         os.replace(tmp, path)
     finally:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
 
 
 def atomic_write(path: str | Path, text: str) -> None:
@@ -39,8 +38,17 @@ def atomic_write(path: str | Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8", newline="\n")
 
 
-def _umask() -> int:
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+def _new_file_next_to(path: Path) -> Path:
+    """Create an empty file with a new random name in ``path``'s folder, mode 0o666 less umask.
+
+    ``O_EXCL`` makes the creation fail rather than open a file that is already there (another
+    writer's temporary file, or a link planted under the name), so a taken name is retried.
+    """
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp{path.suffix}"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp

@@ -1,8 +1,10 @@
 """The ``gpdm`` command: fit, generate, forecast, fill, plot, animate, info and demo.
 
 Every subcommand has ``--help`` with examples. User errors (a missing or corrupt file, a bad
-option, an unknown extension) end with exit status 2 and one line on stderr, never a
-traceback; Ctrl-C ends with status 130 and leaves no half-written output.
+option, an unknown extension: `gpdm.errors.InputError`, ``OSError``, a kernel matrix that
+cannot be factorised) end with exit status 2 and one line on stderr, never a traceback;
+anything else is a bug in gpdm and ends with status 1, the traceback and a line asking to
+report it. Ctrl-C ends with status 130 and leaves no half-written output.
 """
 
 from __future__ import annotations
@@ -11,17 +13,23 @@ import argparse
 import math
 import sys
 import time
+import traceback
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from . import files, report
+from .errors import InputError
 from .files import Source
 from .kernels import TPAMI_ALPHA
 from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
+from .settings import LEARNINGS
+from .version import __version__
 
+EXIT_BUG = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -56,12 +64,12 @@ def _frame_ranges(spec: str, n_frames: int | None = None) -> list[int]:
                 if frames[-1] < 0:
                     raise ValueError
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"--missing: expected frame ranges like '40:90' or '40:90,120' (0-based, "
                 f"stop excluded), got {spec!r}"
             ) from None
     if n_frames is not None and frames and max(frames) >= n_frames:
-        raise ValueError(
+        raise InputError(
             f"--missing: frame {max(frames)} is past the end of the motion ({n_frames} frames, "
             f"0..{n_frames - 1})"
         )
@@ -74,30 +82,9 @@ def _mask(spec: str, n_frames: int) -> np.ndarray:
     return mask
 
 
-def velocity_mask(mask: np.ndarray, encoder) -> np.ndarray:
-    """``mask (T,)`` widened to the frames whose encoded root velocity reads a missing frame.
-
-    With an encoder that turns root positions into velocities ``v_t = p_{t+1} - p_t`` (the
-    last row a copy of the one before), those are the frame before each gap and, when the
-    second-last frame is missing, the last one. Without such an encoder ``mask`` is returned.
-    """
-    if encoder is None or not encoder.velocity_columns_:
-        return mask
-    out = mask.copy()
-    out[:-1] |= mask[1:]
-    out[-1] |= len(mask) > 1 and mask[-2]
-    if out.all() and not mask.all():
-        raise ValueError(
-            f"--missing: {int(mask.sum())} of {len(mask)} frames given, and the frame before "
-            "each gap counts as missing too (its root velocity is the step into the gap), which "
-            "leaves no frame observed; keep at least two consecutive frames observed"
-        )
-    return out
-
-
 def _read_sources(paths: list[str], asf: str | None, subsample: int) -> list[Source]:
     if subsample < 1:
-        raise ValueError(f"--subsample: expected a positive integer, got {subsample}")
+        raise InputError(f"--subsample: expected a positive integer, got {subsample}")
     return [files.read_input(p, asf).subsample(subsample) for p in paths]
 
 
@@ -105,7 +92,7 @@ def _encode(sources: list[Source], encoding: str, root_rotation: str):
     """``(Y list, encoder or None, channels or None)`` for motion or pose-matrix inputs."""
     kinds = {s.motion is not None for s in sources}
     if len(kinds) > 1:
-        raise ValueError(
+        raise InputError(
             "expected all inputs to be motions (AMC, BVH) or all pose matrices (CSV, NPY), "
             "got a mix"
         )
@@ -115,20 +102,20 @@ def _encode(sources: list[Source], encoding: str, root_rotation: str):
         encoder = PoseEncoder(preset=encoding, root_rotation=root_rotation)
         try:
             Ys = encoder.fit_transform([s.motion for s in sources])
-        except ValueError as exc:
+        except InputError as exc:
             options = f"--encoding {encoding}" + (
                 f" --root-rotation {root_rotation}" if root_rotation != "euler" else ""
             )
-            raise ValueError(f"{options}: {exc}") from None
+            raise InputError(f"{options}: {exc}") from None
         return Ys, encoder, encoder.channels_
     if root_rotation != "euler":
-        raise ValueError(
+        raise InputError(
             f"--root-rotation {root_rotation}: applies to motion inputs (AMC, BVH), got pose "
             "matrices (CSV, NPY); encode their root rotation before, or leave the option out"
         )
     headers = {s.channels for s in sources}
     if len(headers) > 1:
-        raise ValueError("the CSV inputs have different column names; expected the same header")
+        raise InputError("the CSV inputs have different column names; expected the same header")
     return [s.Y for s in sources], None, headers.pop()
 
 
@@ -138,7 +125,7 @@ def _model_input(path: str, asf: str | None, saved) -> tuple[np.ndarray, Source]
     source = _read_sources([path], asf, subsample)[0]
     if saved.encoder is None:
         if source.motion is not None:
-            raise ValueError(
+            raise InputError(
                 f"{path}: this model was trained on pose matrices; give a .csv or .npy input"
             )
         return _check_width(source.Y, saved, path), source
@@ -150,7 +137,7 @@ def _model_input(path: str, asf: str | None, saved) -> tuple[np.ndarray, Source]
 def _check_width(Y: np.ndarray, saved, path: str) -> np.ndarray:
     D = saved.model.mean_.shape[0]
     if Y.shape[1] != D:
-        raise ValueError(f"{path}: expected {D} columns as the model's data, got {Y.shape[1]}")
+        raise InputError(f"{path}: expected {D} columns as the model's data, got {Y.shape[1]}")
     return Y
 
 
@@ -175,10 +162,22 @@ def _write(path, Y: np.ndarray, saved, start=None, skip: int = 0) -> list[Path]:
     return files.write_poses(path, Y, saved.encoder, saved.channels, start=start, skip=skip)
 
 
-def _load(path: str):
-    from .io import load_model
+class Loaded(NamedTuple):
+    """A model file as the commands use it: the model, its encoder, channels and metadata."""
 
-    return load_model(path)
+    model: object
+    encoder: object
+    channels: tuple[str, ...] | None
+    metadata: dict
+
+
+def load_file(path: str) -> Loaded:
+    """Read a model file for a command (`gpdm.io.load_model`, with the state as a `GPDM`)."""
+    from .io import load_model
+    from .model import GPDM
+
+    file = load_model(path)
+    return Loaded(GPDM.from_fitted(file.state), file.encoder, file.channels, file.metadata)
 
 
 # ----------------------------------------------------------------- fit
@@ -196,6 +195,18 @@ def _balance(text: str) -> float | str:
     return value
 
 
+def _alpha_values(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = (math.nan,)
+    if not all(0 < v < math.inf for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected positive numbers separated by commas, e.g. 0.009,0.2,0.001,1e6, got {text!r}"
+        )
+    return values
+
+
 def _bounds(text: str) -> tuple[float, float]:
     try:
         low, high = (float(v) for v in text.split(":"))
@@ -210,7 +221,7 @@ def _bounds(text: str) -> tuple[float, float]:
 
 def _fit_masks(specs: list[str] | None, Ys: list[np.ndarray], encoder) -> list[np.ndarray] | None:
     """Masks from ``--missing [K@]RANGES`` options (K: 1-based motion number, default 1),
-    widened by :func:`velocity_mask`."""
+    widened to the encoded frames the lost motion frames corrupt (`PoseEncoder.missing_frames`)."""
     if not specs:
         return None
     masks = [np.zeros(len(Y), dtype=bool) for Y in Ys]
@@ -218,36 +229,20 @@ def _fit_masks(specs: list[str] | None, Ys: list[np.ndarray], encoder) -> list[n
         which, _, ranges = spec.rpartition("@")
         k = int(which) - 1 if which.isdigit() else 0
         if which and not (which.isdigit() and 0 <= k < len(Ys)):
-            raise ValueError(f"--missing {spec!r}: expected a motion number 1..{len(Ys)} before @")
+            raise InputError(f"--missing {spec!r}: expected a motion number 1..{len(Ys)} before @")
         masks[k] |= _mask(ranges, len(Ys[k]))
-    return [velocity_mask(m, encoder) for m in masks]
+    return masks if encoder is None else [encoder.missing_frames(m) for m in masks]
 
 
-def run_fit(
-    Ys: list[np.ndarray],
-    *,
-    missing=None,
-    max_iter: int,
-    seed: int,
-    label: str = "gpdm fit",
-    hyper_bounds: tuple[float, float] = (1e-6, 1e6),
-    **settings,
-):
-    """Fit a GPDM with a progress bar on stderr; returns ``(model, seconds)``."""
+def run_fit(Ys: list[np.ndarray], *, missing=None, label: str = "gpdm fit", **settings):
+    """Fit a GPDM with ``settings`` and a progress bar on stderr; returns ``(model, seconds)``."""
     from .model import GPDM
 
     model = GPDM(**settings)
-    bar = ProgressBar(max_iter, label)
+    bar = ProgressBar(model.max_iter, label)
     start = time.perf_counter()
     try:
-        model.fit(
-            Ys,
-            missing=missing,
-            max_iter=max_iter,
-            seed=seed,
-            hyper_bounds=hyper_bounds,
-            callback=bar,
-        )
+        model.fit(Ys, missing=missing, callback=bar)
     finally:
         bar.close()
     return model, time.perf_counter() - start
@@ -269,10 +264,12 @@ def _fit(args: argparse.Namespace) -> int:
         dynamics=None if args.dynamics == "none" else args.dynamics,
         order=args.order,
         velocity=args.velocity,
+        learning=args.learning,
         balance=args.balance,
+        fix_dynamics=args.fix_dynamics,
         hyper_bounds=args.bounds,
     )
-    save_model(out, model, encoder, channels, extra={"subsample": args.subsample})
+    save_model(out, model.state_, encoder, channels, extra={"subsample": args.subsample})
     print(report.fit_summary(model, Ys, seconds))
     print(f"wrote {out}; see it with: gpdm info {out}")
     return 0
@@ -296,11 +293,11 @@ def start_state(X: np.ndarray, spec: str, order: int) -> np.ndarray:
         try:
             t = int(spec)
         except ValueError:
-            raise ValueError(
+            raise InputError(
                 f"--start: expected 'last', 'first' or a frame number, got {spec!r}"
             ) from None
         if not order - 1 <= t < T:
-            raise ValueError(f"--start: expected a frame in {order - 1}..{T - 1}, got {t}")
+            raise InputError(f"--start: expected a frame in {order - 1}..{T - 1}, got {t}")
     return X[t] if order == 1 else X[t - 1 : t + 1]
 
 
@@ -311,12 +308,12 @@ def generate_latents(model, x_start, steps: int, method: str, samples: int | Non
     hmc (which needs at least 2).
     """
     if steps < 1:
-        raise ValueError(f"--steps: expected a positive number of frames, got {steps}")
+        raise InputError(f"--steps: expected a positive number of frames, got {steps}")
     if method == "hmc":
         result = model.sample(x_start, steps, 4 if samples is None else samples, seed=seed)
         return np.asarray(result.samples)
     if samples not in (None, 1):
-        raise ValueError(f"--samples {samples} needs --method hmc; mean and optimize give one")
+        raise InputError(f"--samples {samples} needs --method hmc; mean and optimize give one")
     if method == "optimize":
         return model.optimize_trajectory(x_start=x_start, n_steps=steps)[None]
     return model.simulate(x_start, steps)[None]
@@ -324,7 +321,7 @@ def generate_latents(model, x_start, steps: int, method: str, samples: int | Non
 
 def _generate(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
-    saved = _load(args.model)
+    saved = load_file(args.model)
     model = saved.model
     x_start = start_state(model.X_[0], args.start, model.order)
     trajectories = generate_latents(
@@ -342,10 +339,10 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _forecast(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
-    saved = _load(args.model)
+    saved = load_file(args.model)
     Y_obs, source = _model_input(args.motion, args.asf, saved)
     if args.horizon < 1:
-        raise ValueError(f"--horizon: expected a positive number of frames, got {args.horizon}")
+        raise InputError(f"--horizon: expected a positive number of frames, got {args.horizon}")
     Y_new = np.asarray(saved.model.forecast(Y_obs, args.horizon, optimize=args.optimize))
     written = _write(
         args.output,
@@ -363,15 +360,11 @@ def _forecast(args: argparse.Namespace) -> int:
 
 def _fill(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
-    saved = _load(args.model)
+    saved = load_file(args.model)
     Y, source = _model_input(args.motion, args.asf, saved)
     given = _mask(args.missing, len(Y))
-    mask = velocity_mask(given, saved.encoder)
-    filled = np.asarray(saved.model.fill_missing(Y, mask))
-    before = mask & ~given  # frames before a gap: only their root velocities are estimated
-    if before.any():
-        kept = np.setdiff1d(np.arange(Y.shape[1]), saved.encoder.velocity_columns_)
-        filled[np.ix_(before, kept)] = Y[np.ix_(before, kept)]
+    filled = np.asarray(saved.model.fill_missing(Y, given, encoder=saved.encoder))
+    before = (given if saved.encoder is None else saved.encoder.missing_frames(given)) & ~given
     start = _root_start(source, saved.encoder, filled, given)
     written = _write(args.output, filled, saved, start=start)
     extra = f" (and the root velocity of {int(before.sum())} before)" if before.any() else ""
@@ -392,7 +385,7 @@ IMAGE_TYPES = (".png", ".pdf", ".svg")
 def _image_path(path: str) -> Path:
     path = Path(path)
     if path.suffix.lower() not in IMAGE_TYPES:
-        raise ValueError(
+        raise InputError(
             f"{path}: unknown image type {path.suffix or '(no extension)'!r}; expected one of "
             f"{', '.join(IMAGE_TYPES)}"
         )
@@ -423,16 +416,16 @@ def draw_plot(saved, kind: str, fig, steps: int = 0) -> None:
     elif kind == "variance":
         pairs = [(0, 1), (0, 2), (1, 2)] if d >= 3 else [(0, 1)]
         if d < 2:
-            raise ValueError("--kind variance needs a latent space of at least 2 dimensions")
+            raise InputError("--kind variance needs a latent space of at least 2 dimensions")
         for k, dims in enumerate(pairs, start=1):
             plots.reconstruction_variance(model, dims=dims, ax=fig.add_subplot(1, len(pairs), k))
     elif kind == "history":
         if len(model.history_) == 0:
-            raise ValueError("this model file has no fit history (it was not made by fit)")
+            raise InputError("this model file has no fit history (it was not made by fit)")
         plots.objective_history(model.history_, ax=fig.add_subplot())
     else:
         if saved.encoder is None:
-            raise ValueError("--kind poses needs a model trained on motion files (AMC or BVH)")
+            raise InputError("--kind poses needs a model trained on motion files (AMC or BVH)")
         motion = saved.encoder.inverse_transform(model.Y_[0] + model.mean_)
         plots.poses(motion, ax=fig.add_subplot(projection="3d"))
 
@@ -441,7 +434,7 @@ def _plot(args: argparse.Namespace) -> int:
     from matplotlib.figure import Figure
 
     path = _image_path(args.output)
-    saved = _load(args.model)
+    saved = load_file(args.model)
     fig = Figure(figsize=(args.width / args.dpi, args.height / args.dpi), dpi=args.dpi)
     draw_plot(saved, args.kind, fig, steps=args.steps)
     fig.tight_layout()
@@ -451,13 +444,13 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _animation_motions(args: argparse.Namespace) -> list:
-    saved = _load(args.model) if args.model else None
+    saved = load_file(args.model) if args.model else None
     motions = []
     for path in args.motion:
         source = files.read_input(path, args.asf).subsample(args.subsample)
         if source.motion is None:
             if saved is None or saved.encoder is None:
-                raise ValueError(
+                raise InputError(
                     f"{path}: a pose matrix has no skeleton; pass --model MODEL (trained on "
                     "motion files) to decode it, or animate a BVH or AMC file"
                 )
@@ -480,7 +473,7 @@ def _animate(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    print(report.format_info(_load(args.model), args.model))
+    print(report.format_info(load_file(args.model), args.model))
     return 0
 
 
@@ -493,9 +486,9 @@ def _demo_motion(args: argparse.Namespace):
     from .mocap import load_amc
 
     if (args.amc is None) != (args.asf is None):
-        raise ValueError("--amc and --asf go together: pass both, or neither")
+        raise InputError("--amc and --asf go together: pass both, or neither")
     if args.cmu and args.amc:
-        raise ValueError("give either --cmu TRIAL or --amc FILE --asf FILE, not both")
+        raise InputError("give either --cmu TRIAL or --amc FILE --asf FILE, not both")
     if args.cmu:
         return cmu(args.cmu).subsample(2), f"CMU trial {args.cmu} at 60 Hz"
     if args.amc:
@@ -529,7 +522,7 @@ def _demo(args: argparse.Namespace) -> int:
     generated = encoder.inverse_transform(Y_new)
 
     paths = {name: out / name for name in ("walk.gpdm", "generated.bvh", "walk.gif", "latent.png")}
-    save_model(paths["walk.gpdm"], model, encoder, extra={"subsample": 1})
+    save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})
     files.write_poses(paths["generated.bvh"], Y_new, encoder)
     plots.animate([motion, generated], paths["walk.gif"], titles=["training", "generated"])
     fig = Figure(figsize=(6.4, 5.6), dpi=100)
@@ -624,7 +617,23 @@ def _add_fit(sub) -> None:
     p.add_argument("--order", type=int, choices=(1, 2), default=1, help="dynamics order")
     p.add_argument("--velocity", action="store_true", help="dynamics predict velocities")
     p.add_argument(
-        "--balance", type=_balance, default=1.0, metavar="auto|X", help="dynamics weight"
+        "--learning",
+        choices=LEARNINGS,
+        help="map (the NIPS paper), balanced (TPAMI's B-GPDM) or fixed (TPAMI's fixed "
+        "dynamics); default: the one the options below imply, else the default learning",
+    )
+    p.add_argument(
+        "--balance",
+        type=_balance,
+        metavar="auto|X",
+        help="with --learning balanced: the dynamics weight (default auto = D/d)",
+    )
+    p.add_argument(
+        "--fix-dynamics",
+        type=_alpha_values,
+        metavar="A1,A2,..",
+        help="with --learning fixed: the dynamics hyperparameters to hold, paper order "
+        "(default TPAMI's 0.009,0.2,0.001,1e6 for linear+rbf)",
     )
     p.add_argument(
         "--missing",
@@ -735,8 +744,6 @@ def build_parser() -> argparse.ArgumentParser:
         description="Gaussian Process Dynamical Models for motion capture.",
         epilog="run 'gpdm COMMAND --help' for a command's options and examples",
     )
-    from . import __version__
-
     parser.add_argument("--version", action="version", version=f"gpdm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_fit, _add_generate, _add_forecast, _add_fill, _add_plot, _add_animate):
@@ -766,7 +773,7 @@ def main(argv: list[str] | None = None) -> int:
         warnings.showwarning = _show_warning
         try:
             return args.run(args)
-        except (ValueError, OSError) as exc:
+        except (InputError, OSError, np.linalg.LinAlgError) as exc:
             print(f"gpdm {args.command}: error: {_one_line(exc)}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt:
@@ -775,6 +782,14 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return EXIT_INTERRUPTED
+        except Exception:
+            traceback.print_exc()
+            print(
+                f"gpdm {args.command}: internal error (a bug in gpdm, not in your input); please "
+                "report it with the command line and the traceback above",
+                file=sys.stderr,
+            )
+            return EXIT_BUG
 
 
 if __name__ == "__main__":

@@ -14,11 +14,10 @@ import hashlib
 import os
 import re
 import sys
-import urllib.error
-import urllib.request
 from pathlib import Path
 
 from .atomic import atomic_path
+from .errors import InputError
 from .mocap import Motion, load_amc
 from .mocap.walker import synthetic_walk
 
@@ -100,6 +99,9 @@ def _progress(name: str, done: int, total: int | None) -> None:
 
 def _fetch(url: str, out, name: str, progress: bool) -> str:
     """Stream ``url`` into the binary file ``out``; the SHA-256 hex digest of what came."""
+    import urllib.error  # on first use, as the rest of the network stack
+    import urllib.request
+
     digest = hashlib.sha256()
     try:
         with urllib.request.urlopen(url, timeout=30) as response:
@@ -143,7 +145,7 @@ def _download(url: str, target: Path, sha256: str | None, progress: bool) -> Non
 def _parse_trial(trial: str) -> tuple[str, str]:
     match = re.fullmatch(r"(\d{2,3})_(\d{2})", trial)
     if not match:
-        raise ValueError(f"expected a CMU trial name like '07_01' (subject_trial), got {trial!r}")
+        raise InputError(f"expected a CMU trial name like '07_01' (subject_trial), got {trial!r}")
     return match.group(1), trial
 
 

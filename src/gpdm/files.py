@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, atomic_write
+from .errors import InputError
 from .mocap import Motion, PoseEncoder, load_amc, load_bvh, save_amc, save_asf, save_bvh
 from .mocap.textfile import format_number
 
@@ -45,7 +46,7 @@ class Source:
 def _suffix(path: Path, allowed: tuple[str, ...], what: str) -> str:
     suffix = path.suffix.lower()
     if suffix not in allowed:
-        raise ValueError(
+        raise InputError(
             f"{path}: unknown {what} file type {suffix or '(no extension)'!r}; "
             f"expected one of {', '.join(allowed)}"
         )
@@ -60,7 +61,7 @@ def read_input(path: str | Path, asf: str | Path | None = None) -> Source:
         raise FileNotFoundError(f"{path}: no such file")
     if suffix == ".amc":
         if asf is None:
-            raise ValueError(f"{path}: an AMC file needs its skeleton; pass --asf SKELETON.asf")
+            raise InputError(f"{path}: an AMC file needs its skeleton; pass --asf SKELETON.asf")
         return Source(path, motion=load_amc(asf, path))
     if suffix == ".bvh":
         return Source(path, motion=load_bvh(path))
@@ -73,18 +74,18 @@ def _load_npy(path: Path) -> np.ndarray:
     try:
         return np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"{path}: expected a NumPy .npy array file ({exc})") from None
+        raise InputError(f"{path}: expected a NumPy .npy array file ({exc})") from None
 
 
 def _checked_matrix(Y: np.ndarray, path: Path) -> np.ndarray:
     if Y.ndim != 2 or Y.shape[0] < 2 or not np.issubdtype(Y.dtype, np.number):
-        raise ValueError(
+        raise InputError(
             f"{path}: expected a numeric 2-D array (frames, channels) with at least 2 frames, "
             f"got {Y.dtype} of shape {Y.shape}"
         )
     Y = Y.astype(np.float64)
     if not np.all(np.isfinite(Y)):
-        raise ValueError(f"{path}: expected finite numbers, found NaN or inf")
+        raise InputError(f"{path}: expected finite numbers, found NaN or inf")
     return Y
 
 
@@ -92,10 +93,10 @@ def _read_csv(path: Path) -> Source:
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError:
-        raise ValueError(f"{path}: expected a CSV text file, got undecodable bytes") from None
+        raise InputError(f"{path}: expected a CSV text file, got undecodable bytes") from None
     lines = [line for line in lines if line.strip()]
     if not lines:
-        raise ValueError(f"{path}: the CSV file is empty")
+        raise InputError(f"{path}: the CSV file is empty")
     first = [c.strip() for c in lines[0].split(",")]
     channels = None
     try:
@@ -107,14 +108,14 @@ def _read_csv(path: Path) -> Source:
         try:
             rows.append([float(c) for c in line.split(",")])
         except ValueError:
-            raise ValueError(f"{path}, line {number}: expected comma-separated numbers") from None
+            raise InputError(f"{path}, line {number}: expected comma-separated numbers") from None
         if len(rows[-1]) != len(rows[0]):
-            raise ValueError(
+            raise InputError(
                 f"{path}, line {number}: expected {len(rows[0])} values, got {len(rows[-1])}"
             )
     Y = _checked_matrix(np.array(rows, dtype=np.float64).reshape(len(rows), -1), path)
     if channels is not None and len(channels) != Y.shape[1]:
-        raise ValueError(
+        raise InputError(
             f"{path}: the header names {len(channels)} columns, rows have {Y.shape[1]}"
         )
     return Source(path, Y=Y, channels=channels)
@@ -152,7 +153,7 @@ def write_poses(
             atomic_write(path, "\n".join(header + rows) + "\n")
         return [path]
     if encoder is None:
-        raise ValueError(
+        raise InputError(
             f"{path}: writing {suffix} needs a model trained on motion files (AMC or BVH); "
             "this one was trained on a pose matrix, so write .csv or .npy"
         )

@@ -1,4 +1,8 @@
-"""MAP learning: L-BFGS on the jitted objective, with fixed parameters and two W updates.
+"""Learning: from data and `Settings` to a `FittedState` (centring, initialisation, MAP by L-BFGS).
+
+`learn` is the whole fit: it centres the data, initialises the latent points (whitened PCA;
+missing frames on a cubic spline in time), runs the paper's two-stage learning for long gaps
+(§3.4), and minimises the negative log posterior with `fit_map`.
 
 The free variables are packed into one vector ``θ = [X (row-major), ln α, ln β, ln w]`` (the
 fixed ones left out) and scipy's L-BFGS-B minimises the negative log posterior over it, with
@@ -19,17 +23,24 @@ W can be learned in two ways (``w_update``):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.optimize import minimize
 
+from .errors import InputError
+from .init import gaps, interpolate_in_time, pca_latents, random_latents
 from .kernels import map_gram
-from .linalg import CholeskyError, logdet_inverse
-from .objective import Structure, neg_log_posterior_parts
+from .linalg import CholeskyError, JitterWarning, logdet_inverse
+from .objective import Structure, neg_log_posterior_parts, structure
+from .optimize import Evaluations, guarded, lbfgs
+from .progress import ProgressBar
+from .settings import Settings
+from .state import FitInfo, FittedState, frozen
+from .validate import as_sequences, check_choice, check_frames
 
 
 @dataclass(frozen=True)
@@ -167,59 +178,45 @@ def fit_map(
     Returns:
         A :class:`FitResult`.
     """
-    if w_update not in ("gradient", "closed_form", "fixed"):
-        raise ValueError(
-            f"w_update: expected 'gradient', 'closed_form' or 'fixed', got {w_update!r}"
-        )
+    check_choice(w_update, ("gradient", "closed_form", "fixed"), "w_update")
     N, d = X0.shape
     p = Packing(N, d, Y.shape[1], len(alpha0), free_alpha, tuple(free_beta), w_update == "gradient")
     consts = [jnp.asarray(alpha0), jnp.asarray(beta0), jnp.asarray(w0)]
     Yj = jnp.asarray(Y)
-    state = {"n_eval": 0, "jitter": 0.0, "history": [], "stop": False}
+    seen = Evaluations()
+    history: list[float] = []
+    stopped = False
 
-    def fun(theta):
-        (value, jitter), grad = _value_and_grad(jnp.asarray(theta), *consts, Yj, s, p)
-        state["n_eval"] += 1
-        value, grad = float(value), np.asarray(grad, dtype=np.float64)
-        if not (math.isfinite(value) and np.all(np.isfinite(grad))):
-            return math.inf, np.zeros_like(theta)  # the line search backs off
-        state["jitter"] = max(state["jitter"], float(jitter))
-        return value, grad
+    def value_and_grad(theta):
+        return _value_and_grad(theta, *consts, Yj, s, p)
 
     def on_iteration(intermediate_result):
-        state["history"].append(float(intermediate_result.fun))
-        if callback is not None and callback(len(state["history"]), state["history"][-1]):
-            state["stop"] = True
+        nonlocal stopped
+        history.append(float(intermediate_result.fun))
+        if callback is not None and callback(len(history), history[-1]):
+            stopped = True
             raise StopIteration
 
-    options = {"ftol": ftol, "gtol": gtol, "maxcor": 20}
     theta = p.pack(X0, alpha0, beta0, w0)
+    fun = guarded(value_and_grad, theta.shape, seen)
     bounds = p.bounds(*hyper_bounds)  # L-BFGS-B clips the start into the box
-    start = _value_and_grad(jnp.asarray(theta), *consts, Yj, s, p)[0][0]
-    if not math.isfinite(float(start)):
+    if not math.isfinite(float(value_and_grad(jnp.asarray(theta))[0][0])):
         raise CholeskyError(
             "the objective is not finite at the initial point (the kernel matrices cannot be "
             "factorised there); check the initial latents and hyperparameters"
         )
     inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
     X_obs_index = s.observed_index()
-    converged, message = False, ""
-    while len(state["history"]) < max_iter and not state["stop"]:
-        alternate = w_update == "closed_form"
+    alternate = w_update == "closed_form"
+    while len(history) < max_iter and not stopped:
         if alternate:
             X, _, beta, _ = p.unpack(jnp.asarray(theta), *consts)
             consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
-        budget = max_iter - len(state["history"])
+        budget = max_iter - len(history)
         if alternate:
             budget = min(budget, w_every)
-        res = minimize(
-            fun,
-            theta,
-            jac=True,
-            method="L-BFGS-B",
-            callback=on_iteration,
-            bounds=bounds,
-            options={**options, "maxiter": budget},
+        res = lbfgs(
+            fun, theta, max_iter=budget, ftol=ftol, gtol=gtol, bounds=bounds, callback=on_iteration
         )
         theta = res.x
         message = str(res.message)
@@ -227,21 +224,200 @@ def fit_map(
         if not alternate or res.nit == 0 or (converged and res.nit <= 1):
             break
     X, alpha, beta, w = (np.asarray(a, dtype=np.float64) for a in p.unpack(theta, *consts))
-    value = float(res.fun)  # L-BFGS-B's value at res.x: no extra evaluation
-    if state["stop"]:
+    if stopped:
         message, converged = "stopped by the callback", False
-    elif not converged and len(state["history"]) >= max_iter:
+    elif not converged and len(history) >= max_iter:
         message = f"reached max_iter = {max_iter} before the tolerances were met"
     return FitResult(
         X=X,
         alpha=alpha,
         beta=beta,
         w=w,
-        value=value,
-        history=state["history"],
-        n_iter=len(state["history"]),
-        n_eval=state["n_eval"],
+        value=float(res.fun),  # L-BFGS-B's value at res.x: no extra evaluation
+        history=history,
+        n_iter=len(history),
+        n_eval=seen.count,
         converged=converged,
         message=message,
-        max_jitter=state["jitter"],
+        max_jitter=seen.max_jitter,
     )
+
+
+#: gaps longer than this many frames get two-stage learning by default (paper §3.4)
+TWO_STAGE_GAP = 15
+
+
+def learn(
+    settings: Settings,
+    Ys: list[np.ndarray],
+    masks: list[np.ndarray] | None,
+    *,
+    X_init: Sequence[np.ndarray] | None = None,
+    progress: bool = False,
+    callback: Callable[[int, float], object] | None = None,
+) -> FittedState:
+    """Fit a GPDM with ``settings`` to sequences ``Ys`` (data units) and their ``masks``.
+
+    The data are centred on the mean of the observed frames; the latent points start at
+    ``X_init`` or by ``settings.init`` (whitened PCA of the observed frames, missing frames on
+    a cubic spline in time through them; or seeded standard normal). Long gaps (more than
+    `TWO_STAGE_GAP` frames, or always with ``two_stage_gaps=True``) get the paper's two-stage
+    learning: first learn from every second frame (sparser data make the density over the
+    latent space fall off more smoothly), then restart on all frames from those latents
+    (interpolated in time) with α, β and W held. ``callback(iteration, value)`` after each
+    L-BFGS iteration (of each stage); returning True stops.
+    """
+    D = Ys[0].shape[1]
+    resolved = settings.resolve(D)
+    d = settings.latent_dim
+    check_frames(Ys, settings.order if settings.dynamics is not None else 0, "Y")
+    lengths = [a.shape[0] for a in Ys]
+    observed = np.ones(sum(lengths), bool) if masks is None else ~np.concatenate(masks)
+    if observed.sum() <= d:
+        raise InputError(
+            f"{'Y' if masks is None else 'missing'}: only {int(observed.sum())} frames are "
+            f"observed; a {d}-D latent space needs at least {d + 1}"
+        )
+    s = structure(
+        lengths,
+        settings.kernel,
+        velocity=settings.velocity,
+        dt=settings.dt,
+        balance=resolved.balance,
+        w_prior_variance=settings.w_prior_variance,
+        masks=masks,
+    )
+    mean = np.concatenate(Ys)[observed].mean(axis=0)
+    Yc = centre(Ys, masks, mean)
+    Y_all = np.concatenate(Yc)
+    spread = Y_all[observed].std(axis=0)
+    if s.w_prior_variance is None and np.any(spread <= 1e-12 * spread.max()):
+        bad = np.flatnonzero(spread <= 1e-12 * spread.max()).tolist()
+        raise InputError(
+            f"Y: channels {bad} are constant; without a prior on w (w_prior_variance=None) "
+            "their scale w_k grows without bound. Drop them or set w_prior_variance"
+        )
+    X0 = initial_latents(settings, Y_all, lengths, masks, X_init)
+    alpha0, beta0, w0 = resolved.alpha0, resolved.beta0, np.ones(D)
+    free_alpha, free_beta, w_update = resolved.free_alpha, resolved.free_beta, settings.w_update
+    longest = max((b - a for m in masks or [] for a, b in gaps(m)), default=0)
+    if settings.two_stage_gaps is True or (
+        settings.two_stage_gaps == "auto" and longest > TWO_STAGE_GAP
+    ):
+        first = _first_stage(settings, Ys, masks, X_init, progress, callback)
+        if first is not None:
+            X0 = _upsample_latents(first.X, lengths)
+            alpha0, beta0, w0 = first.alpha, first.beta, first.w
+            free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
+
+    bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
+    try:
+        result = fit_map(
+            Y_all[s.observed_index()],
+            X0,
+            alpha0,
+            beta0,
+            w0,
+            s,
+            free_alpha=free_alpha,
+            free_beta=free_beta,
+            w_update=w_update,
+            w_every=settings.w_every,
+            max_iter=settings.max_iter,
+            ftol=settings.ftol,
+            gtol=settings.gtol,
+            hyper_bounds=settings.hyper_bounds,
+            callback=callback if bar is None else _with_bar(bar, callback),
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    if result.max_jitter > 0:
+        warnings.warn(
+            f"a kernel matrix needed a diagonal jitter of up to {result.max_jitter:.3g} "
+            "during fitting; the model is badly conditioned (try a larger noise, i.e. "
+            "smaller beta_init[2], or fewer latent dimensions)",
+            JitterWarning,
+            stacklevel=4,
+        )
+    info = FitInfo(
+        value=result.value,
+        history=frozen(result.history),
+        n_iter=result.n_iter,
+        n_eval=result.n_eval,
+        converged=result.converged,
+        message=result.message,
+    )
+    Xs = np.split(result.X, np.cumsum(lengths)[:-1])
+    return FittedState.build(
+        settings, Yc, Xs, result.alpha, result.beta, result.w, mean, masks, info
+    )
+
+
+def centre(Ys: list[np.ndarray], masks, mean: np.ndarray) -> list[np.ndarray]:
+    """``Y - mean`` per sequence, with missing frames set to 0 (their values are never used)."""
+    Yc = [a - mean for a in Ys]
+    return Yc if masks is None else [np.where(m[:, None], 0.0, a) for a, m in zip(Yc, masks)]
+
+
+def initial_latents(settings: Settings, Y_all, lengths, masks, X_init) -> np.ndarray:
+    """The starting latent points ``(N, d)`` of all sequences (see `learn`)."""
+    d = settings.latent_dim
+    if X_init is not None:
+        Xs = as_sequences(X_init, "X_init")
+        got = [a.shape for a in Xs]
+        want = [(n, d) for n in lengths]
+        if got != want:
+            raise InputError(f"X_init: expected latent arrays of shapes {want}, got {got}")
+        return np.concatenate(Xs)
+    if settings.init == "random":
+        return random_latents(len(Y_all), d, settings.seed)
+    if masks is None:
+        return pca_latents(Y_all, d)
+    observed = ~np.concatenate(masks)
+    X = np.zeros((len(Y_all), d))
+    X[observed] = pca_latents(Y_all[observed], d)
+    parts = np.split(X, np.cumsum(lengths)[:-1])
+    return np.concatenate([interpolate_in_time(x, m) for x, m in zip(parts, masks)])
+
+
+def _first_stage(settings, Ys, masks, X_init, progress, callback) -> FittedState | None:
+    """The first stage of two-stage learning: the model fitted on every second frame.
+
+    None when the subsampled sequences are too short for the model.
+    """
+    sub = [a[::2] for a in Ys]
+    sub_masks = None if masks is None else [m[::2] for m in masks]
+    n_obs = sum(len(a) for a in sub) - sum(int(m.sum()) for m in sub_masks or [])
+    if min(len(a) for a in sub) < settings.order + 1 or n_obs <= settings.latent_dim:
+        return None
+    sub_init = None if X_init is None else [np.asarray(x)[::2] for x in X_init]
+    return learn(
+        settings.replace(two_stage_gaps=False),
+        sub,
+        sub_masks,
+        X_init=sub_init,
+        progress=progress,
+        callback=callback,
+    )
+
+
+def _upsample_latents(X_sub: Sequence[np.ndarray], lengths: list[int]) -> np.ndarray:
+    """Latents of every frame from latents of every second frame, by cubic spline in time."""
+    out = []
+    for x, n in zip(X_sub, lengths):
+        X = np.zeros((n, x.shape[1]))
+        X[::2] = x
+        odd = np.arange(n) % 2 == 1
+        out.append(interpolate_in_time(X, odd))
+    return np.concatenate(out)
+
+
+def _with_bar(bar: ProgressBar, callback):
+    """A fit callback that advances ``bar`` and then calls ``callback`` (if any)."""
+
+    def report(iteration: int, value: float):
+        bar(iteration, value)
+        return callback(iteration, value) if callback is not None else None
+
+    return report

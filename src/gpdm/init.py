@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
+
 
 def pca_latents(Y: np.ndarray, latent_dim: int) -> np.ndarray:
     """Whitened PCA coordinates ``X = Y U diag(1/√λ)``, shape ``(N, latent_dim)``.
@@ -16,7 +18,7 @@ def pca_latents(Y: np.ndarray, latent_dim: int) -> np.ndarray:
     lam, U = np.linalg.eigh(Y.T @ Y / (N - 1))
     lam, U = lam[::-1][:latent_dim], U[:, ::-1][:, :latent_dim]
     if np.any(lam <= 1e-12 * max(lam[0], 1e-300)):
-        raise ValueError(
+        raise InputError(
             f"latent_dim: the data have fewer than {latent_dim} directions of non-zero variance "
             f"(top eigenvalues {lam.tolist()}); use a smaller latent_dim"
         )

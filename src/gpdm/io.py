@@ -1,12 +1,12 @@
-"""Model files: a fitted `GPDM` (and its `PoseEncoder`) in one file, without pickle.
+"""Model files: a fitted state (and its `PoseEncoder`) in one file, without pickle.
 
 A model file (``.gpdm`` by convention) is a zip archive of
 
 * ``gpdm.json``: UTF-8 JSON metadata: ``"format": "gpdm-model"``, ``"format_version"``, the
-  writing package's ``"gpdm_version"``, the model ``"settings"`` (the `GPDM` constructor
-  arguments), the ``"fit"`` summary (value, iterations, convergence message), the training
-  ``"sequences"`` count and ``"shape"``, ``"channels"`` (names of Y's columns, or null), the
-  ``"encoder"`` (null, or its preset, root rotation encoding, channel order, frame rate and
+  writing package's ``"gpdm_version"``, the ``"settings"`` (every field of
+  `gpdm.settings.Settings`), the ``"fit"`` summary (value, iterations, convergence message), the
+  training ``"sequences"`` count and ``"shape"``, ``"channels"`` (names of Y's columns, or null),
+  the ``"encoder"`` (null, or its preset, root rotation encoding, channel order, frame rate and
   skeleton as a JSON joint list with every `Joint` field) and ``"extra"`` (the caller's notes,
   e.g. ``subsample``);
 * one ``.npy`` entry (NumPy's array format, float64 or bool, read with ``allow_pickle=False``)
@@ -17,15 +17,18 @@ A model file (``.gpdm`` by convention) is a zip archive of
   ``root_rotation="rotvec"``, ``encoder/root_reference`` (``(3,)`` mean root orientation).
 
 Format versions: 1 is the original; 2 adds the encoder's ``"root_rotation"`` and
-``encoder/root_reference``. A file is written in the lowest version that holds it (2 only with a
-``"rotvec"`` encoder), so gpdm versions that read only version 1 still read every other file and
-refuse a rotvec model instead of decoding its rotation vectors as Euler angles. A version-1
-file's encoder is ``"euler"``.
+``encoder/root_reference``; 3 stores every setting of `gpdm.settings.Settings` (the learning,
+its bounds, initialisation and tolerances; 1 and 2 kept only the model settings of their
+time). Files are written in version 3. Versions 1 and 2 still load: their missing settings
+take today's defaults and their learning follows from their ``balance`` and ``fix_dynamics``
+(`Settings.from_json`); a version-1 file's encoder is ``"euler"``.
 
 Arrays are stored bit for bit, so a loaded model's `GPDM.neg_log_posterior` equals the saved
-one's exactly. Writing goes through a temporary file in the target folder and `os.replace`: an
-error or Ctrl-C never leaves a half-written file. Reading checks the archive, the format name
-and version, and every array's presence, dtype and shape, and raises `ModelFileError`.
+one's exactly. Saving and loading work on `gpdm.state.FittedState` (``GPDM.save`` and
+``GPDM.load`` wrap them). Writing goes through a temporary file in the target folder and
+`os.replace`: an error or Ctrl-C never leaves a half-written file. Reading checks the archive,
+the format name and version, and every array's presence, dtype and shape, and raises
+`ModelFileError`.
 """
 
 from __future__ import annotations
@@ -39,15 +42,18 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path
+from .errors import InputError
 from .mocap import Joint, Motion, PoseEncoder, Skeleton
-from .model import GPDM, SETTINGS
+from .settings import Settings
+from .state import FitInfo, FittedState, frozen
+from .version import __version__
 
 FORMAT = "gpdm-model"
-FORMAT_VERSION = 2  # the newest version written and read (module docstring)
+FORMAT_VERSION = 3  # the version written, and the newest read (module docstring)
 METADATA = "gpdm.json"
 
 
-class ModelFileError(ValueError):
+class ModelFileError(InputError):
     """A model file is missing, truncated, corrupt, foreign or from a newer gpdm."""
 
     def __init__(self, path: str | Path, message: str):
@@ -57,27 +63,18 @@ class ModelFileError(ValueError):
 
 @dataclass
 class ModelFile:
-    """What `load_model` returns: the model, its encoder (or None) and the metadata.
+    """What `load_model` returns: the fitted state, its encoder (or None) and the metadata.
 
     ``channels`` names Y's columns (the encoder's channels, a CSV header, or None).
     """
 
-    model: GPDM
+    state: FittedState
     encoder: PoseEncoder | None
     channels: tuple[str, ...] | None
     metadata: dict
 
 
 # ----------------------------------------------------------------- JSON helpers
-
-
-def _jsonable(value):
-    """Settings values as JSON (tuples and arrays become lists, NumPy scalars Python ones)."""
-    if isinstance(value, np.ndarray | list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def _skeleton_json(skeleton: Skeleton) -> dict:
@@ -122,47 +119,42 @@ def _template(encoder: PoseEncoder) -> Motion:
 # ----------------------------------------------------------------- saving
 
 
-def _format_version(encoder: PoseEncoder | None) -> int:
-    """The lowest format version that holds a model with ``encoder``: 2 for rotvec, else 1."""
-    return 2 if encoder is not None and encoder.root_rotation == "rotvec" else 1
-
-
 def save_model(
     path: str | Path,
-    model: GPDM,
+    state,
     encoder: PoseEncoder | None = None,
     channels: tuple[str, ...] | list[str] | None = None,
     extra: dict | None = None,
 ) -> None:
-    """Write a fitted ``model`` (and the ``encoder`` that made its Y) to ``path`` atomically.
+    """Write a fitted ``state`` (and the ``encoder`` that made its Y) to ``path`` atomically.
 
     Args:
         path: the model file to write (``.gpdm`` by convention); replaced if it exists.
-        model: a fitted `GPDM` (after `GPDM.fit` or `GPDM.from_state`).
+        state: a `FittedState`, or a fitted `gpdm.GPDM` (its ``state_``).
         encoder: the fitted `PoseEncoder` of the training motions, or None for raw arrays.
         channels: names of Y's ``D`` columns when there is no encoder (e.g. a CSV header).
         extra: more JSON-serialisable metadata, stored under ``"extra"`` (the ``gpdm``
             command keeps its ``subsample`` step there, to treat later inputs alike).
     """
-    model._check_fitted()
-    D = model.mean_.shape[0]
+    if not isinstance(state, FittedState):
+        state = state.state_  # a GPDM; raises NotFittedError when it is not fitted
+    D = state.n_channels
     if encoder is not None:
         channels = encoder.channels_
     if channels is not None and len(channels) != D:
-        raise ValueError(f"channels: expected {D} names (one per column of Y), got {len(channels)}")
+        raise InputError(f"channels: expected {D} names (one per column of Y), got {len(channels)}")
     arrays: dict[str, np.ndarray] = {
-        "alpha": model.alpha_,
-        "beta": model.beta_,
-        "w": model.w_,
-        "mean": model.mean_,
-        "history": np.asarray(getattr(model, "history_", np.zeros(0)), dtype=np.float64),
+        "alpha": state.alpha,
+        "beta": state.beta,
+        "w": state.w,
+        "mean": state.mean,
+        "history": state.fit.history,
     }
-    for i, (Y, X) in enumerate(zip(model.Y_, model.X_, strict=True)):
+    for i, (Y, X) in enumerate(zip(state.Y, state.X, strict=True)):
         arrays[f"Y/{i}"] = Y
         arrays[f"X/{i}"] = X
-    if model.missing_ is not None:
-        for i, mask in enumerate(model.missing_):
-            arrays[f"missing/{i}"] = np.asarray(mask, dtype=bool)
+    for i, mask in enumerate(state.missing or ()):
+        arrays[f"missing/{i}"] = mask
     encoder_meta = None
     if encoder is not None:
         template = _template(encoder)
@@ -177,25 +169,23 @@ def save_model(
         arrays["encoder/start"] = encoder.start_
         if encoder.root_reference_ is not None:
             arrays["encoder/root_reference"] = encoder.root_reference_
-    from . import __version__
-
     metadata = {
         "format": FORMAT,
-        "format_version": _format_version(encoder),
+        "format_version": FORMAT_VERSION,
         "gpdm_version": __version__,
-        "settings": {name: _jsonable(getattr(model, name)) for name in SETTINGS},
-        "sequences": len(model.X_),
-        "shape": {"D": D, "d": model.X_[0].shape[1], "frames": [len(x) for x in model.X_]},
-        "has_missing": model.missing_ is not None,
+        "settings": state.settings.to_json(),
+        "sequences": len(state.X),
+        "shape": {"D": D, "d": state.latent_dim, "frames": [len(x) for x in state.X]},
+        "has_missing": state.missing is not None,
         "channels": None if channels is None else list(channels),
         "encoder": encoder_meta,
         "extra": dict(extra or {}),
         "fit": {
-            "value": float(model.value_),
-            "n_iter": _jsonable(getattr(model, "n_iter_", None)),
-            "n_eval": _jsonable(getattr(model, "n_eval_", None)),
-            "converged": _jsonable(getattr(model, "converged_", None)),
-            "message": getattr(model, "message_", None),
+            "value": float(state.fit.value),
+            "n_iter": state.fit.n_iter,
+            "n_eval": state.fit.n_eval,
+            "converged": state.fit.converged,
+            "message": state.fit.message,
         },
     }
     with atomic_path(path) as tmp:
@@ -271,8 +261,6 @@ def _open_metadata(reader: _Reader) -> dict:
     if not isinstance(version, int) or version < 1:
         raise reader.error(f"expected a positive integer format_version, got {version!r}")
     if version > FORMAT_VERSION:
-        from . import __version__
-
         raise reader.error(
             f"written by gpdm {metadata.get('gpdm_version', '?')} in model format version "
             f"{version}; this gpdm ({__version__}) reads format versions up to "
@@ -305,7 +293,6 @@ def _load_encoder(reader: _Reader, meta: dict, D: int) -> PoseEncoder:
 def _read(reader: _Reader) -> ModelFile:
     metadata = _open_metadata(reader)
     try:
-        settings = {k: metadata["settings"][k] for k in SETTINGS}
         n_seq = int(metadata["sequences"])
         shape = metadata["shape"]
         D, d, frames = int(shape["D"]), int(shape["d"]), [int(t) for t in shape["frames"]]
@@ -313,8 +300,13 @@ def _read(reader: _Reader) -> ModelFile:
         encoder_meta = metadata["encoder"]
         channels = metadata["channels"]
         has_missing = bool(metadata["has_missing"])
+        stored = metadata["settings"]
     except (KeyError, TypeError, ValueError) as exc:
         raise reader.error(f"its metadata is incomplete or malformed ({exc!r})") from None
+    try:
+        settings = Settings.from_json(stored)
+    except InputError as exc:
+        raise reader.error(f"its settings are invalid ({exc})") from None
     if len(frames) != n_seq:
         raise reader.error(f"metadata lists {len(frames)} sequence lengths for {n_seq} sequences")
     Y = [reader.array(f"Y/{i}", (frames[i], D)) for i in range(n_seq)]
@@ -329,27 +321,32 @@ def _read(reader: _Reader) -> ModelFile:
     w = reader.array("w", (D,))
     mean = reader.array("mean", (D,))
     history = reader.array("history", (None,))
-    latent_dim = settings.pop("latent_dim")
-    if latent_dim != d:
-        raise reader.error(f"settings say latent_dim = {latent_dim}, but X has {d} columns")
-    # The stored Y is centred already; building on it with a zero mean keeps every bit.
-    model = GPDM.from_state(Y, X, alpha, beta, w, mean=np.zeros(D), missing=missing, **settings)
-    model.mean_ = mean
-    model.history_ = history
-    model.n_iter_ = fit_meta.get("n_iter")
-    model.n_eval_ = fit_meta.get("n_eval")
-    model.converged_ = fit_meta.get("converged")
-    model.message_ = fit_meta.get("message")
+    if settings.latent_dim != d:
+        raise reader.error(
+            f"settings say latent_dim = {settings.latent_dim}, but X has {d} columns"
+        )
+    fit = FitInfo(
+        value=float(fit_meta["value"]),
+        history=frozen(history),
+        n_iter=fit_meta.get("n_iter"),
+        n_eval=fit_meta.get("n_eval"),
+        converged=fit_meta.get("converged"),
+        message=fit_meta.get("message"),
+    )
+    try:
+        state = FittedState.build(settings, Y, X, alpha, beta, w, mean, missing, fit)
+    except (InputError, np.linalg.LinAlgError) as exc:
+        raise reader.error(f"its model does not hold together ({exc})") from None
     encoder = None if encoder_meta is None else _load_encoder(reader, encoder_meta, D)
-    return ModelFile(model, encoder, None if channels is None else tuple(channels), metadata)
+    return ModelFile(state, encoder, None if channels is None else tuple(channels), metadata)
 
 
 def load_model(path: str | Path) -> ModelFile:
     """Read a model file written by `save_model`.
 
     Returns:
-        a `ModelFile` with the fitted ``model`` (its ``neg_log_posterior()`` equals the saved
-        model's exactly), the ``encoder`` or None, the ``channels`` and the ``metadata``.
+        a `ModelFile` with the fitted ``state`` (its ``neg_log_posterior()`` equals the saved
+        one's exactly), the ``encoder`` or None, the ``channels`` and the ``metadata``.
 
     Raises:
         ModelFileError: the file is not a zip archive, is truncated or corrupt, is not a gpdm

@@ -15,8 +15,9 @@ never cross a sequence boundary. Frames marked missing drop out of ``L_Y`` (N co
 observed frames there) but keep their latent points in ``L_X``. Without dynamics (the GPLVM)
 ``L_X`` is an isotropic unit Gaussian on every latent point.
 
-:func:`neg_log_posterior_parts` is the pure JAX function; the checked public entry point is
-:func:`gpdm.neg_log_posterior`.
+The terms are named functions: :func:`map_nll` (L_Y), :func:`dynamics_nll` (L_X),
+:func:`hyper_prior` (Σ ln β + Σ ln α) and :func:`w_prior` (L_W), composed by the pure JAX
+:func:`neg_log_posterior_parts`; the checked public entry point is :func:`gpdm.neg_log_posterior`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .errors import InputError
 from .kernels import DynamicsKernel, map_gram
 from .linalg import JITTER_MAX, CholeskyError, JitterWarning, gaussian_nll
 from .runtime import compute
@@ -104,6 +106,14 @@ class Structure:
         inputs = [cur - lag for lag in range(order)]
         return inputs, cur + 1, cur
 
+    def sequence(self, n: int) -> Structure:
+        """The structure of one new sequence of ``n`` latent points under the same dynamics."""
+        return Structure((n,), self.kernel, self.velocity, self.dt)
+
+    def dynamics_only(self) -> Structure:
+        """The dynamics settings alone (no layout): the static key of the prediction functions."""
+        return Structure((), self.kernel, self.velocity, self.dt)
+
 
 def dynamics_data(X: jnp.ndarray, s: Structure) -> tuple[jnp.ndarray, jnp.ndarray]:
     """Dynamics inputs ``Z (M, order·d)`` and targets ``X_out (M, d)`` of Eqs. 9, 13, 14."""
@@ -130,6 +140,53 @@ def latent_prior(X: jnp.ndarray, s: Structure) -> jnp.ndarray:
     return value
 
 
+def map_nll(X_obs: jnp.ndarray, beta: jnp.ndarray, w: jnp.ndarray, Y_obs: jnp.ndarray):
+    """``(L_Y, jitter)``: the map term of Eq. 5 (with Eq. 6's kernel) for the observed frames.
+
+    ``L_Y = DN/2 ln 2π + D/2 ln|K_Y| + ½ tr(K_Y⁻¹ Y W² Yᵀ) - N Σ ln w_k`` with ``X_obs (N, d)``,
+    centred poses ``Y_obs (N, D)`` and channel scales ``w (D,)``.
+    """
+    value, jitter = gaussian_nll(map_gram(X_obs, beta), Y_obs * w)
+    return value + scale_jacobian(Y_obs.shape[0], w), jitter
+
+
+def scale_jacobian(n_frames: int, w: jnp.ndarray) -> jnp.ndarray:
+    """``-n Σ_k ln |w_k|``: the change of variables from ``Y W`` back to ``Y`` for n frames."""
+    return -n_frames * jnp.sum(jnp.log(jnp.abs(w)))
+
+
+def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure):
+    """``(L_X, jitter)``: the dynamics term of Eqs. 8-9 (13, 14) with the start-point priors.
+
+    ``L_X = d M/2 ln 2π + d/2 ln|K_X| + ½ tr(K_X⁻¹ X_out X_outᵀ) + latent_prior(X)``; without
+    dynamics (the GPLVM) only `latent_prior`, a unit Gaussian on every point. Before the
+    balance factor.
+    """
+    if s.kernel is None:
+        return latent_prior(X, s), jnp.zeros(())
+    Z, X_out = dynamics_data(X, s)
+    value, jitter = gaussian_nll(s.kernel.gram(Z, alpha), X_out)
+    return value + latent_prior(X, s), jitter
+
+
+def hyper_prior(alpha: jnp.ndarray, beta: jnp.ndarray) -> jnp.ndarray:
+    """``Σ ln β_i + Σ ln α_i``: the paper's improper priors ``p(θ) ∝ Π 1/θ_i``, negated."""
+    return jnp.sum(jnp.log(beta)) + jnp.sum(jnp.log(alpha))
+
+
+def w_prior(w: jnp.ndarray, kappa2: float | None) -> jnp.ndarray:
+    """``L_W = Σ_k (-ln 2 + ½ ln(2π κ²) + w_k²/(2κ²))``: the half-normal prior of TPAMI Eq. 13.
+
+    Zero for ``kappa2=None`` (no prior).
+    """
+    if kappa2 is None:
+        return jnp.zeros(())
+    D = w.shape[0]
+    return D * (-math.log(2.0) + 0.5 * math.log(2 * math.pi * kappa2)) + jnp.sum(w * w) / (
+        2 * kappa2
+    )
+
+
 def neg_log_posterior_parts(
     X: jnp.ndarray,
     alpha: jnp.ndarray,
@@ -138,11 +195,11 @@ def neg_log_posterior_parts(
     Y_obs: jnp.ndarray,
     s: Structure,
 ) -> dict[str, jnp.ndarray]:
-    """The terms of ``L`` (see module docstring), as a dict of JAX scalars.
+    """The terms of ``L`` (module docstring), composed from the named equations above.
 
     Args:
         X: latent points of all sequences, concatenated, ``(N, d)``.
-        alpha: dynamics hyperparameters in the paper's order (ignored without dynamics).
+        alpha: dynamics hyperparameters in the paper's order (empty without dynamics).
         beta: ``(β1, β2, β3)``.
         w: channel scales ``(D,)``.
         Y_obs: centred poses of the observed frames ``(N_obs, D)``, in ``s.observed`` order.
@@ -153,27 +210,11 @@ def neg_log_posterior_parts(
         is ``L_X`` before the balance factor and ``jitter`` the largest diagonal jitter the
         Cholesky factorisations needed (0 normally).
     """
-    N_obs, D = Y_obs.shape
     X_obs = X[s.observed_index()] if s.observed is not None else X
-    L_map, jit_y = gaussian_nll(map_gram(X_obs, beta), Y_obs * w)
-    L_map = L_map - N_obs * jnp.sum(jnp.log(jnp.abs(w)))
-
-    if s.w_prior_variance is None:
-        L_w = jnp.zeros(())
-    else:
-        k2 = s.w_prior_variance
-        L_w = D * (-math.log(2.0) + 0.5 * math.log(2 * math.pi * k2)) + jnp.sum(w * w) / (2 * k2)
-
-    if s.kernel is None:
-        L_dyn = latent_prior(X, s)
-        jit_x = jnp.zeros(())
-        L_hyper = jnp.sum(jnp.log(beta))
-    else:
-        Z, X_out = dynamics_data(X, s)
-        L_dyn, jit_x = gaussian_nll(s.kernel.gram(Z, alpha), X_out)
-        L_dyn = L_dyn + latent_prior(X, s)
-        L_hyper = jnp.sum(jnp.log(beta)) + jnp.sum(jnp.log(alpha))
-
+    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs)
+    L_w = w_prior(w, s.w_prior_variance)
+    L_dyn, jit_x = dynamics_nll(X, alpha, s)
+    L_hyper = hyper_prior(alpha, beta)
     total = L_map + L_w + s.balance * L_dyn + L_hyper
     return {
         "map": L_map,
@@ -188,22 +229,17 @@ def neg_log_posterior_parts(
 parts_jit = jax.jit(neg_log_posterior_parts, static_argnums=5)
 
 
-def build_structure(
+def structure(
     lengths: Sequence[int],
+    kernel: DynamicsKernel | None,
     *,
-    dynamics: str | None,
-    order: int,
     velocity: bool,
     dt: float,
-    ard: bool,
-    balance,
-    w_prior_variance,
+    balance: float,
+    w_prior_variance: float | None,
     masks: Sequence[np.ndarray] | None,
-    D: int,
-    d: int,
 ) -> Structure:
-    """A checked :class:`Structure` from user settings (raises ``ValueError`` on bad ones)."""
-    kernel = make_kernel(dynamics, order, ard)
+    """The :class:`Structure` of checked settings and sequence ``lengths`` (and their masks)."""
     observed = None
     if masks is not None and any(m.any() for m in masks):
         observed = tuple(int(i) for i in np.flatnonzero(~np.concatenate(masks)))
@@ -211,9 +247,9 @@ def build_structure(
         lengths=tuple(int(n) for n in lengths),
         kernel=kernel,
         velocity=bool(velocity),
-        dt=positive_float(dt, "dt", "a positive time step"),
-        balance=resolve_balance(balance, D, d),
-        w_prior_variance=check_w_prior(w_prior_variance),
+        dt=float(dt),
+        balance=float(balance),
+        w_prior_variance=w_prior_variance,
         observed=observed,
     )
 
@@ -256,41 +292,40 @@ def neg_log_posterior(
     Returns:
         ``L`` as a Python float, with every normalising constant.
     """
-    return _evaluate(
-        Y_list,
-        X_list,
-        alpha,
-        beta,
-        w,
-        dynamics=dynamics,
-        order=order,
-        velocity=velocity,
-        dt=dt,
-        ard=ard,
-        balance=balance,
-        w_prior_variance=w_prior_variance,
-        missing=missing,
-    )[0]
-
-
-def _evaluate(Y_list, X_list, alpha, beta, w, *, missing, **settings) -> tuple[float, float]:
+    kernel = make_kernel(dynamics, order, ard)
     Ys, masks = with_masks(Y_list, missing, "Y_list")
     Xs = as_sequences(X_list, "X_list")
+    D, d = Ys[0].shape[1], Xs[0].shape[1]
+    s = structure(
+        [len(a) for a in Ys],
+        kernel,
+        velocity=velocity,
+        dt=positive_float(dt, "dt", "a positive time step"),
+        balance=resolve_balance(balance, D, d),
+        w_prior_variance=check_w_prior(w_prior_variance),
+        masks=masks,
+    )
+    return evaluate(Ys, Xs, alpha, beta, w, s)[0]
+
+
+def evaluate(Ys, Xs, alpha, beta, w, s: Structure) -> tuple[float, float]:
+    """``(L, jitter)`` at checked parameters: centred ``Ys`` and latents ``Xs`` per sequence.
+
+    Raises `InputError` for shapes or values that do not fit ``s``, `CholeskyError` when the
+    kernel matrices cannot be factorised, and warns (`JitterWarning`) when jitter was needed.
+    """
     if len(Xs) != len(Ys):
-        raise ValueError(
+        raise InputError(
             f"X_list: expected one latent array per sequence ({len(Ys)}), got {len(Xs)}"
         )
     for i, (Yi, Xi) in enumerate(zip(Ys, Xs)):
         if Xi.shape[0] != Yi.shape[0]:
-            raise ValueError(
+            raise InputError(
                 f"X_list[{i}]: expected {Yi.shape[0]} latent points (one per frame of "
                 f"Y_list[{i}]), got {Xi.shape[0]}"
             )
-    D, d = Ys[0].shape[1], Xs[0].shape[1]
-    lengths = [a.shape[0] for a in Ys]
-    make_kernel(settings["dynamics"], settings["order"], settings["ard"])  # checks them first
-    check_frames(Ys, settings["order"] if settings["dynamics"] is not None else 0, "Y_list")
-    s = build_structure(lengths, masks=masks, D=D, d=d, **settings)
+    D = Ys[0].shape[1]
+    check_frames(Ys, s.order if s.kernel is not None else 0, "Y_list")
     beta = positive_vector(beta, 3, "beta", ("β1", "β2", "β3"))
     if s.kernel is None:
         alpha = np.ones(0)
@@ -298,7 +333,7 @@ def _evaluate(Y_list, X_list, alpha, beta, w, *, missing, **settings) -> tuple[f
         alpha = positive_vector(alpha, s.kernel.n_alpha, "alpha", s.kernel.param_names)
     w = np.array(w, dtype=np.float64).reshape(-1)
     if w.shape != (D,) or not np.all(np.isfinite(w)) or np.any(w == 0):
-        raise ValueError(f"w: expected {D} finite non-zero channel scales, got shape {w.shape}")
+        raise InputError(f"w: expected {D} finite non-zero channel scales, got shape {w.shape}")
     Y = np.concatenate(Ys)[s.observed_index()]
     out = parts_jit(np.concatenate(Xs), alpha, beta, w, Y, s)
     value, jitter = float(out["total"]), float(out["jitter"])

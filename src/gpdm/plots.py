@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import InputError
 from .mocap import Motion
 
 if TYPE_CHECKING:
@@ -75,7 +76,7 @@ def latent_trajectories(
     train = _as_list(X)
     d = train[0].shape[1]
     if d < 2:
-        raise ValueError(f"latent_trajectories needs d >= 2 latent dimensions, got d = {d}")
+        raise InputError(f"latent_trajectories needs d >= 2 latent dimensions, got d = {d}")
     k = min(d, 3)
     ax = _new_axes(ax, k == 3)
     everything = np.concatenate(
@@ -137,7 +138,7 @@ def reconstruction_variance(
     d = X.shape[1]
     i, j = dims
     if not (0 <= i < d and 0 <= j < d and i != j):
-        raise ValueError(
+        raise InputError(
             f"dims: expected two different latent dimensions below d = {d}, got {dims}"
         )
     ax = _new_axes(ax, False)
@@ -170,7 +171,7 @@ def objective_history(history: Sequence[float] | np.ndarray, *, ax: Axes | None 
     """The negative log posterior after each L-BFGS iteration (``model.history_``)."""
     history = np.asarray(history, dtype=np.float64)
     if history.ndim != 1 or history.size == 0:
-        raise ValueError(f"history: expected a non-empty 1-D array, got shape {history.shape}")
+        raise InputError(f"history: expected a non-empty 1-D array, got shape {history.shape}")
     ax = _new_axes(ax, False)
     ax.plot(np.arange(history.size), history, color=TRAINING)
     ax.set_xlabel("iteration")
@@ -221,7 +222,7 @@ def poses(
     frames = np.linspace(0, T - 1, min(n, T)).round().astype(int) if frames is None else frames
     frames = np.asarray(frames, dtype=int)
     if frames.size == 0 or frames.min() < -T or frames.max() >= T:
-        raise ValueError(f"frames: expected indices in 0..{T - 1}, got {frames.tolist()}")
+        raise InputError(f"frames: expected indices in 0..{T - 1}, got {frames.tolist()}")
     ax = _new_axes(ax, True)
     segments = _bone_segments(motion, motion.positions()[frames])
     colours = colormaps["viridis"](np.linspace(0.0, 0.85, len(frames)))
@@ -281,15 +282,15 @@ def animate(
 
     motions = [motions] if isinstance(motions, Motion) else list(motions)
     if not motions:
-        raise ValueError("animate needs at least one motion")
+        raise InputError("animate needs at least one motion")
     path = Path(path)
     writer = _writer(path.suffix.lower(), animation)
     if titles is not None and len(titles) != len(motions):
-        raise ValueError(f"titles: expected {len(motions)} titles, got {len(titles)}")
+        raise InputError(f"titles: expected {len(motions)} titles, got {len(titles)}")
     rate = motions[0].fps
     fps = min(rate, 30.0) if fps is None else float(fps)
     if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps: expected a positive number, got {fps}")
+        raise InputError(f"fps: expected a positive number, got {fps}")
     step = max(1, round(rate / fps))
     n_frames = -(-max(len(m) for m in motions) // step)
 
@@ -339,7 +340,7 @@ def _writer(suffix: str, animation):
                 "ffmpeg or write a .gif instead"
             )
         return animation.FFMpegWriter()
-    raise ValueError(f"expected an animation file ending in .gif or .mp4, got {suffix or 'none'!r}")
+    raise InputError(f"expected an animation file ending in .gif or .mp4, got {suffix or 'none'!r}")
 
 
 def _floor_lines(centre: np.ndarray, half: float, floor: float) -> list:

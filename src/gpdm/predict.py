@@ -34,18 +34,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.optimize import minimize
 
-from .kernels import DynamicsKernel, map_cross, map_gram
+from .kernels import map_cross, map_gram
 from .linalg import CholeskyError, JitterWarning, gaussian_nll, logdet_inverse
-from .objective import Structure, dynamics_data, latent_prior
+from .objective import Structure, dynamics_data
 
 #: rows per block when reconstructing many latent points (bounds the memory of k(x))
 RECONSTRUCT_BLOCK = 4096
@@ -87,29 +84,6 @@ class Predictor(NamedTuple):
     alpha: jnp.ndarray
 
 
-@dataclass(frozen=True)
-class Spec:
-    """The static (hashable) part of a predictor: the dynamics settings.
-
-    Attributes:
-        kernel: the dynamics kernel, or None (no dynamics).
-        velocity: the dynamics predict ``(x_{t+1} - x_t) / dt`` (Eq. 14).
-        dt: the time step.
-    """
-
-    kernel: DynamicsKernel | None
-    velocity: bool = False
-    dt: float = 1.0
-
-    @property
-    def order(self) -> int:
-        return 1 if self.kernel is None else self.kernel.order
-
-    def sequence(self, n: int) -> Structure:
-        """The :class:`Structure` of one new sequence of ``n`` latent points."""
-        return Structure((n,), self.kernel, self.velocity, self.dt)
-
-
 # ----------------------------------------------------------------- factorising once
 
 
@@ -144,7 +118,7 @@ def build_predictor(
     w: np.ndarray,
     mean: np.ndarray,
     s: Structure,
-) -> tuple[Predictor, Spec]:
+) -> Predictor:
     """Factorise the training kernels of a learned model once.
 
     Args:
@@ -154,7 +128,7 @@ def build_predictor(
         s: the training structure (sequence lengths, dynamics settings, observed frames).
 
     Returns:
-        ``(predictor, spec)``.
+        the `Predictor`; the prediction functions below take it with ``s.dynamics_only()``.
     """
     X = jnp.asarray(X)
     beta = jnp.asarray(beta)
@@ -164,8 +138,7 @@ def build_predictor(
     if s.kernel is not None:
         Z, X_out = dynamics_data(X, s)
         dyn = _cache(s.kernel.gram(Z, jnp.asarray(alpha)), Z, X_out, "the dynamics K_X")
-    p = Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, jnp.asarray(alpha))
-    return p, Spec(s.kernel, s.velocity, s.dt)
+    return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, jnp.asarray(alpha))
 
 
 # ----------------------------------------------------------------- one-point predictions
@@ -200,20 +173,20 @@ def _reconstruct_block(p: Predictor, X: jnp.ndarray) -> tuple[jnp.ndarray, jnp.n
     return k @ p.map.weights + p.mean, var
 
 
-def dynamics_moments(p: Predictor, spec: Spec, Z: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def dynamics_moments(p: Predictor, s: Structure, Z: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``(μ_X (n, d), σ²_X (n,))`` of the dynamics output at inputs ``Z (n, order·d)``.
 
     Eqs. 17–18: the output is ``x_{t+1}``, or the velocity ``(x_{t+1} - x_t)/Δt`` for a velocity
     model; the variance is isotropic (the same for each latent coordinate) and includes the
     process noise ``1/α_last``.
     """
-    kernel, alpha = spec.kernel, p.alpha
+    kernel, alpha = s.kernel, p.alpha
     k = kernel.cross(Z, p.dynamics.inputs, alpha)
     prior = jax.vmap(lambda z: kernel.cross(z[None], z[None], alpha)[0, 0])(Z) + 1.0 / alpha[-1]
     return k @ p.dynamics.weights, prior - _explained(p.dynamics, k)
 
 
-def next_point(p: Predictor, spec: Spec, window: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def next_point(p: Predictor, s: Structure, window: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """Mean ``(n, d)`` and isotropic variance ``(n,)`` of the latent point after each window.
 
     ``window (n, order, d)`` holds the last ``order`` points in time order,
@@ -222,13 +195,13 @@ def next_point(p: Predictor, spec: Spec, window: jnp.ndarray) -> tuple[jnp.ndarr
     """
     n = window.shape[0]
     Z = window[:, ::-1, :].reshape(n, -1)  # [x_t, x_{t-1}]: the dynamics input order
-    mu, var = dynamics_moments(p, spec, Z)
-    if spec.velocity:
-        return window[:, -1, :] + spec.dt * mu, spec.dt**2 * var
+    mu, var = dynamics_moments(p, s, Z)
+    if s.velocity:
+        return window[:, -1, :] + s.dt * mu, s.dt**2 * var
     return mu, var
 
 
-def simulate(p: Predictor, spec: Spec, start: jnp.ndarray, n_steps: int) -> jnp.ndarray:
+def simulate(p: Predictor, s: Structure, start: jnp.ndarray, n_steps: int) -> jnp.ndarray:
     """Mean-prediction (§3.1): ``x̃_t = μ(x̃_{t-1})`` for ``n_steps`` steps, ``(n_steps, d)``.
 
     ``start (order, d)`` holds the last ``order`` points before the first prediction, in time
@@ -237,7 +210,7 @@ def simulate(p: Predictor, spec: Spec, start: jnp.ndarray, n_steps: int) -> jnp.
     """
 
     def step(window, _):
-        x = next_point(p, spec, window[None])[0][0]
+        x = next_point(p, s, window[None])[0][0]
         return jnp.concatenate([window[1:], x[None]]), x
 
     return jax.lax.scan(step, start, None, length=n_steps)[1]
@@ -261,7 +234,7 @@ def conditional_nll(
     return gaussian_nll(0.5 * (S + S.T), R)
 
 
-def pairs_nll(p: Predictor, spec: Spec, S: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def pairs_nll(p: Predictor, s: Structure, S: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``(-ln p(new outputs | training pairs), jitter)`` for the dynamics pairs of ``S (L, d)``.
 
     ``S`` is one sequence of latent points in time order; its ``L - order`` dynamics pairs
@@ -269,15 +242,15 @@ def pairs_nll(p: Predictor, spec: Spec, S: jnp.ndarray) -> tuple[jnp.ndarray, jn
     pairs: the conditional Gaussian of the module docstring, whose mean and covariance depend
     on ``S`` through the inputs. Needs ``L > order``.
     """
-    kernel = spec.kernel
-    Z, out = dynamics_data(S, spec.sequence(S.shape[0]))
+    kernel = s.kernel
+    Z, out = dynamics_data(S, s.sequence(S.shape[0]))
     K_cross = kernel.cross(Z, p.dynamics.inputs, p.alpha)
     R = out - K_cross @ p.dynamics.weights
     return conditional_nll(kernel.gram(Z, p.alpha), K_cross, p.dynamics.inverse, R)
 
 
 def trajectory_nll(
-    X_new: jnp.ndarray, p: Predictor, spec: Spec, history: jnp.ndarray
+    X_new: jnp.ndarray, p: Predictor, s: Structure, history: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``-ln p(X̃ | history, X, ᾱ)`` up to a constant, for a continuation ``X_new (n, d)``.
 
@@ -286,11 +259,11 @@ def trajectory_nll(
     for the normalised value). This is the target of HMC (:mod:`gpdm.sample`) and of
     trajectory optimisation (§3.2).
     """
-    return pairs_nll(p, spec, jnp.concatenate([history, X_new]))
+    return pairs_nll(p, s, jnp.concatenate([history, X_new]))
 
 
 def trajectory_log_density(
-    p: Predictor, spec: Spec, history: jnp.ndarray, X_new: jnp.ndarray
+    p: Predictor, s: Structure, history: jnp.ndarray, X_new: jnp.ndarray
 ) -> jnp.ndarray:
     """The normalised ``ln p(X̃ | history, X, ᾱ)`` of a continuation ``X_new (n, d)``.
 
@@ -298,183 +271,17 @@ def trajectory_log_density(
     (each a GP density over all their inputs), minus ``n d ln Δt`` for a velocity model (the
     Jacobian from velocities to points).
     """
-    value = -trajectory_nll(X_new, p, spec, history)[0]
-    if history.shape[0] > spec.order:
-        value = value + pairs_nll(p, spec, history)[0]
-    if spec.velocity:
-        value = value - X_new.size * math.log(spec.dt)
+    value = -trajectory_nll(X_new, p, s, history)[0]
+    if history.shape[0] > s.order:
+        value = value + pairs_nll(p, s, history)[0]
+    if s.velocity:
+        value = value - X_new.size * math.log(s.dt)
     return value
-
-
-#: how :func:`new_sequence_nll` scores the observed poses of a new sequence
-LIKELIHOODS = ("mean", "joint")
-
-
-def check_likelihood(likelihood) -> None:
-    """Raise a ValueError unless ``likelihood`` is one of `LIKELIHOODS`."""
-    if likelihood not in LIKELIHOODS:
-        raise ValueError(
-            f"likelihood: expected one of {', '.join(map(repr, LIKELIHOODS))}, got {likelihood!r}"
-        )
-
-
-def new_sequence_nll(
-    X_new: jnp.ndarray,
-    p: Predictor,
-    spec: Spec,
-    Y_obs: jnp.ndarray,
-    observed: tuple[int, ...] | None,
-    balance: float,
-    likelihood: str,
-) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(-ln p(Ỹ, X̃ | training), jitter)`` for a new sequence, the model fixed.
-
-    With ``X̃ = X_new (T, d)`` and its observed centred poses ``Ỹ = Y_obs``, the value is
-
-        [map term] - T_obs Σ ln w_k
-        + b [-ln p(pairs of X̃ | training pairs) + priors on the start of X̃]
-
-    (without dynamics, ``b`` times the unit Gaussian prior on every point of ``X̃``).
-    The map term is, for ``likelihood="joint"``, ``-ln N(Ỹ W | k_Y(X̃) K_Y⁻¹ Y W, S_Y ⊗ I)``
-    with the map's full conditional covariance ``S_Y``: then the value is ``L(training + new)
-    - L(training)`` for the objective ``L`` of Eq. 15 with full kernel matrices over both
-    sequences (§2). For ``likelihood="mean"`` it is ``-ln N(Ỹ W | μ_Y(X̃) W, β3⁻¹ I)``: each
-    pose scored against the map's mean with the map's noise variance only, so a pose the map
-    explains poorly cannot be made cheap by moving its point to where ``σ²_Y`` is large.
-    ``observed`` indexes the frames of ``Y_obs`` into ``X_new`` (None: all).
-    """
-    check_likelihood(likelihood)
-    X_obs = X_new if observed is None else X_new[np.asarray(observed)]
-    if likelihood == "mean":
-        misfit, jit_y = pose_misfit(X_obs, p, Y_obs)
-        L_map = p.beta[2] * misfit + 0.5 * Y_obs.size * jnp.log(2.0 * math.pi / p.beta[2])
-    else:
-        K_cross = map_cross(X_obs, p.map.inputs, p.beta)
-        R = (Y_obs - K_cross @ p.map.weights) * p.w
-        L_map, jit_y = conditional_nll(map_gram(X_obs, p.beta), K_cross, p.map.inverse, R)
-    L_map = L_map - X_obs.shape[0] * jnp.sum(jnp.log(jnp.abs(p.w)))
-    L_dyn, jit_x = latent_prior(X_new, spec.sequence(X_new.shape[0])), jnp.zeros(())
-    if spec.kernel is not None:
-        pairs, jit_x = pairs_nll(p, spec, X_new)
-        L_dyn = L_dyn + pairs
-    return L_map + balance * L_dyn, jnp.maximum(jit_y, jit_x)
-
-
-def pose_misfit(
-    X: jnp.ndarray, p: Predictor, Y_obs: jnp.ndarray
-) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(½ Σ_t ‖(ỹ_t - μ_Y(x_t)) w‖², 0)``: how far the map's mean at ``X (T, d)`` misses poses.
-
-    Minimised alone, the least-squares projection of poses onto the latent space, frame by
-    frame (it starts :func:`new_sequence_nll` near the data; see ``GPDM.infer_latents``);
-    times ``β3``, the data term of :func:`new_sequence_nll`'s ``likelihood="mean"``. The second
-    value is a zero jitter, for the same calling convention as the densities.
-    """
-    R = (Y_obs - map_cross(X, p.map.inputs, p.beta) @ p.map.weights) * p.w
-    return 0.5 * jnp.sum(R * R), jnp.zeros(())
 
 
 # ----------------------------------------------------------------- jitted entry points
 
-simulate_jit = jax.jit(simulate, static_argnames=("spec", "n_steps"))
+simulate_jit = jax.jit(simulate, static_argnames=("s", "n_steps"))
 reconstruct_jit = jax.jit(reconstruct)
-next_point_jit = jax.jit(next_point, static_argnames="spec")
-trajectory_log_density_jit = jax.jit(trajectory_log_density, static_argnames="spec")
-
-
-#: ``((value, jitter), ∂value/∂X_new)`` of :func:`trajectory_nll`
-trajectory_value_and_grad = jax.jit(
-    jax.value_and_grad(trajectory_nll, has_aux=True), static_argnames="spec"
-)
-#: ``((value, jitter), ∂value/∂X_new)`` of :func:`new_sequence_nll`
-new_sequence_value_and_grad = jax.jit(
-    jax.value_and_grad(new_sequence_nll, has_aux=True),
-    static_argnames=("spec", "observed", "balance", "likelihood"),
-)
-
-
-#: ``((value, 0), ∂value/∂X)`` of :func:`pose_misfit`
-pose_misfit_value_and_grad = jax.jit(jax.value_and_grad(pose_misfit, has_aux=True))
-
-# ----------------------------------------------------------------- optimising new points
-
-
-@dataclass(frozen=True)
-class Optimum:
-    """What :func:`minimize_points` returns.
-
-    Attributes:
-        X: the optimised points; value: the objective there; start_value: at the start.
-        n_iter: L-BFGS iterations; converged: tolerances met; message: the optimiser's.
-    """
-
-    X: np.ndarray
-    value: float
-    start_value: float
-    n_iter: int
-    converged: bool
-    message: str
-
-
-def minimize_points(
-    value_and_grad: Callable[[jnp.ndarray], tuple[tuple, jnp.ndarray]],
-    X0: np.ndarray,
-    *,
-    max_iter: int,
-    gtol: float = 1e-6,
-) -> Optimum:
-    """Minimise an objective of latent points ``X (n, d)`` by L-BFGS-B from ``X0``.
-
-    ``value_and_grad(X)`` returns ``((value, jitter), gradient)`` as the jitted functions
-    above. Non-finite values (a failed factorisation) make the line search back off. The
-    result is never worse than the start: if the optimiser ends above ``X0`` (it should not),
-    ``X0`` is returned.
-    """
-    shape = X0.shape
-
-    def fun(theta):
-        (value, _), grad = value_and_grad(jnp.asarray(theta.reshape(shape)))
-        value, grad = float(value), np.asarray(grad, dtype=np.float64).ravel()
-        if not (math.isfinite(value) and np.all(np.isfinite(grad))):
-            return math.inf, np.zeros_like(theta)
-        return value, grad
-
-    x0 = np.asarray(X0, dtype=np.float64).ravel()
-    start = fun(x0)[0]
-    res = minimize(
-        fun,
-        x0,
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": max_iter, "gtol": gtol, "ftol": 1e-12, "maxcor": 20},
-    )
-    if not res.fun <= start:
-        return Optimum(x0.reshape(shape), start, start, int(res.nit), False, str(res.message))
-    return Optimum(
-        res.x.reshape(shape),
-        float(res.fun),
-        start,
-        int(res.nit),
-        bool(res.success),
-        str(res.message),
-    )
-
-
-def nearest_latents(
-    Y_new: np.ndarray,
-    missing: np.ndarray | None,
-    Y_train: np.ndarray,
-    X_train: np.ndarray,
-    w: np.ndarray,
-) -> np.ndarray:
-    """Initial latents of a new sequence: the latent point of the nearest training pose.
-
-    Each observed frame of ``Y_new (T, D)`` (centred) takes the latent point of the training
-    pose ``Y_train (N_obs, D)`` nearest in the ``W``-scaled distance ``‖(y - y') w‖`` (the
-    metric of the map GP's likelihood). Returns ``(n_observed, d)`` for the observed frames
-    (``missing (T,)`` False, or all frames).
-    """
-    seen = slice(None) if missing is None else ~missing
-    A, B = Y_new[seen] * w, Y_train * w
-    dist = np.sum(A * A, 1)[:, None] - 2.0 * A @ B.T + np.sum(B * B, 1)[None, :]
-    return X_train[np.argmin(dist, axis=1)]
+next_point_jit = jax.jit(next_point, static_argnames="s")
+trajectory_log_density_jit = jax.jit(trajectory_log_density, static_argnames="s")

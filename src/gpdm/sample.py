@@ -32,7 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .predict import Predictor, Spec, simulate_jit, trajectory_nll
+from .objective import Structure
+from .predict import Predictor, simulate_jit, trajectory_nll
 from .runtime import compute
 
 
@@ -204,16 +205,16 @@ class TrajectoryTarget:
     Called as ``target(X_new (n, d), (predictor, history (h, d)))``.
     """
 
-    spec: Spec
+    s: Structure
 
     def __call__(self, X_new: jnp.ndarray, data: tuple[Predictor, jnp.ndarray]) -> jnp.ndarray:
         p, history = data
-        return -trajectory_nll(X_new, p, self.spec, history)[0]
+        return -trajectory_nll(X_new, p, self.s, history)[0]
 
 
 def sample_trajectories(
     p: Predictor,
-    spec: Spec,
+    s: Structure,
     history: np.ndarray,
     n_steps: int,
     n_samples: int,
@@ -226,5 +227,5 @@ def sample_trajectories(
     ``options`` go to :func:`hmc`.
     """
     history = jnp.asarray(history, dtype=jnp.float64)
-    init = simulate_jit(p, spec, history[-spec.order :], n_steps)
-    return hmc(TrajectoryTarget(spec), (p, history), init, n_samples, seed, **options)
+    init = simulate_jit(p, s, history[-s.order :], n_steps)
+    return hmc(TrajectoryTarget(s), (p, history), init, n_samples, seed, **options)

@@ -1,4 +1,4 @@
-"""Checks at the API edge: clear ``ValueError``s before any JAX work.
+"""Checks of everything a user passes in: clear `InputError`s before any JAX work.
 
 Every message names the argument, says what was expected, what was got, and what to try.
 """
@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .errors import InputError
 from .kernels import DYNAMICS_KERNELS, DynamicsKernel
 
 
@@ -20,16 +21,18 @@ def as_sequences(Y, name: str = "Y", finite: bool = True) -> list[np.ndarray]:
     """
     items = list(Y) if isinstance(Y, list | tuple) else [Y]
     if not items:
-        raise ValueError(f"{name}: expected a (T, D) array or a non-empty list of them, got []")
+        raise InputError(f"{name}: expected a (T, D) array or a non-empty list of them, got []")
     out = []
     for i, item in enumerate(items):
         label = name if len(items) == 1 else f"{name}[{i}]"
         try:
             arr = np.array(item, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{label}: expected a numeric (T, D) array ({exc})") from None
+            raise InputError(f"{label}: expected a numeric (T, D) array ({exc})") from None
+        if np.iscomplexobj(item):
+            raise InputError(f"{label}: expected real numbers, got complex values")
         if arr.ndim != 2:
-            raise ValueError(
+            raise InputError(
                 f"{label}: expected a 2-D array (frames, channels), got shape {arr.shape}"
                 + ("; for one channel use Y[:, None]" if arr.ndim == 1 else "")
             )
@@ -39,7 +42,7 @@ def as_sequences(Y, name: str = "Y", finite: bool = True) -> list[np.ndarray]:
     widths = {a.shape[1] for a in out}
     if len(widths) > 1:
         got = [a.shape[1] for a in out]
-        raise ValueError(f"{name}: all sequences need the same number of columns, got {got}")
+        raise InputError(f"{name}: all sequences need the same number of columns, got {got}")
     return out
 
 
@@ -49,7 +52,7 @@ def _check_finite(arr: np.ndarray, label: str, missing: np.ndarray | None = None
         bad[missing] = False
     if bad.any():
         t, k = np.argwhere(bad)[0]
-        raise ValueError(
+        raise InputError(
             f"{label}: expected finite values, got {int(bad.sum())} NaN/inf entries in observed "
             f"frames (first at frame {t}, channel {k}); mark lost frames with `missing=` instead"
         )
@@ -75,32 +78,20 @@ def check_frames(seqs: Sequence[np.ndarray], order: int, name: str = "Y") -> Non
     """Each sequence needs at least ``order + 1`` frames to give one dynamics pair."""
     for i, a in enumerate(seqs):
         if a.shape[0] < order + 1:
-            raise ValueError(
+            raise InputError(
                 f"{name}[{i}]: a dynamics model of order {order} needs at least {order + 1} "
                 f"frames per sequence, got {a.shape[0]}"
             )
 
 
-def check_latent_dim(latent_dim, D: int) -> int:
-    """``latent_dim`` must be an integer in ``1 .. D-1``."""
-    if isinstance(latent_dim, bool) or not isinstance(latent_dim, int | np.integer):
-        raise ValueError(f"latent_dim: expected a positive integer, got {latent_dim!r}")
-    if not 1 <= latent_dim < D:
-        raise ValueError(
-            f"latent_dim: expected 1 <= latent_dim < D = {D} (the number of channels), "
-            f"got {latent_dim}; a latent space is only useful when smaller than the data"
-        )
-    return int(latent_dim)
-
-
 def make_kernel(dynamics, order, ard: bool) -> DynamicsKernel | None:
     """The dynamics kernel for a setting, or None for ``dynamics=None`` (the GPLVM)."""
     if isinstance(order, bool) or not isinstance(order, int | np.integer) or order not in (1, 2):
-        raise ValueError(f"order: expected 1 or 2, got {order!r}")
+        raise InputError(f"order: expected 1 or 2, got {order!r}")
     if dynamics is None:
         return None
     if dynamics not in DYNAMICS_KERNELS:
-        raise ValueError(
+        raise InputError(
             f"dynamics: expected one of {', '.join(map(repr, DYNAMICS_KERNELS))} or None, "
             f"got {dynamics!r}"
         )
@@ -112,9 +103,9 @@ def positive_vector(value, n: int, name: str, meaning: Sequence[str] = ()) -> np
     arr = np.array(value, dtype=np.float64).reshape(-1)
     if arr.shape != (n,):
         hint = f" ({', '.join(meaning)})" if meaning else ""
-        raise ValueError(f"{name}: expected {n} values{hint}, got shape {np.shape(value)}")
+        raise InputError(f"{name}: expected {n} values{hint}, got shape {np.shape(value)}")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name}: expected positive finite values, got {arr.tolist()}")
+        raise InputError(f"{name}: expected positive finite values, got {arr.tolist()}")
     return arr
 
 
@@ -125,7 +116,7 @@ def positive_float(value, name: str, expected: str = "a positive number") -> flo
     except (TypeError, ValueError):
         v = float("nan")
     if isinstance(value, bool) or not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: expected {expected}, got {value!r}")
+        raise InputError(f"{name}: expected {expected}, got {value!r}")
     return v
 
 
@@ -149,18 +140,86 @@ def as_masks(missing, lengths: Sequence[int]) -> list[np.ndarray] | None:
         return None
     items = list(missing) if isinstance(missing, list | tuple) else [missing]
     if len(items) != len(lengths):
-        raise ValueError(
+        raise InputError(
             f"missing: expected one mask per sequence ({len(lengths)}), got {len(items)}"
         )
     out = []
     for i, (m, n) in enumerate(zip(items, lengths)):
         arr = np.asarray(m)
         if arr.dtype != bool or arr.shape != (n,):
-            raise ValueError(
+            raise InputError(
                 f"missing[{i}]: expected a boolean mask of shape ({n},), "
                 f"got dtype {arr.dtype} and shape {arr.shape}"
             )
         out.append(arr)
     if all(m.all() for m in out):
-        raise ValueError("missing: every frame is marked missing; at least some must be observed")
+        raise InputError("missing: every frame is marked missing; at least some must be observed")
     return out
+
+
+def check_choice(value, choices: Sequence, name: str) -> None:
+    """``value`` must be one of ``choices``."""
+    if not (isinstance(value, str) and value in choices):
+        raise InputError(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
+def check_count(value, name: str, least: int = 1) -> int:
+    """An integer ``>= least`` (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
+        raise InputError(f"{name}: expected an integer >= {least}, got {value!r}")
+    return int(value)
+
+
+def finite_array(value, name: str) -> np.ndarray:
+    """``value`` as a float64 array of finite real numbers."""
+    if np.iscomplexobj(value):
+        raise InputError(f"{name}: expected real numbers, got complex values")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a numeric array ({exc})") from None
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: expected finite values, got NaN or inf")
+    return arr
+
+
+def points(X, name: str, width: tuple[int, ...], latent_dim: int, order: int):
+    """``X`` as a finite float64 batch ``(n, *width)``, and whether it was one item."""
+    arr = finite_array(X, name)
+    single = arr.shape == width
+    if single:
+        arr = arr[None]
+    if arr.shape[1:] != width or arr.shape[0] == 0:
+        raise InputError(
+            f"{name}: expected shape {width} or (n, {', '.join(map(str, width))}) with "
+            f"n >= 1 for this model (latent_dim={latent_dim}, order={order}), got {arr.shape}"
+        )
+    return arr, single
+
+
+def history(x_start, latent_dim: int, order: int, name: str = "x_start") -> np.ndarray:
+    """The start of a trajectory as ``(h, d)``, ``h >= order``, in time order."""
+    arr = finite_array(x_start, name)
+    if arr.ndim == 1 and order == 1:
+        arr = arr[None]
+    if arr.ndim != 2 or arr.shape[1] != latent_dim or arr.shape[0] < order:
+        one = f"one latent point ({latent_dim},) or " if order == 1 else ""
+        raise InputError(
+            f"{name}: expected {one}the last {order} latent point(s) in time order, shape "
+            f"({order}, {latent_dim}) (earlier points may precede them: (h, {latent_dim}), "
+            f"h >= {order}), got shape {arr.shape}"
+        )
+    return arr
+
+
+def new_sequence(Y_new, missing, D: int, order: int, name: str):
+    """One new sequence of poses ``(T, D)`` in data units and its mask (None when none missing)."""
+    Ys, masks = with_masks(Y_new, missing, name)
+    if len(Ys) != 1 or Ys[0].shape[1] != D:
+        got = [a.shape for a in Ys]
+        raise InputError(
+            f"{name}: expected one sequence of poses (T, {D}) in data units, got shapes {got}"
+        )
+    check_frames(Ys, order, name)
+    mask = None if masks is None or not masks[0].any() else masks[0]
+    return Ys[0], mask

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_write
+from ..errors import InputError
 from .skeleton import ROTATIONS, TRANSLATIONS, Joint, Skeleton
 from .textfile import (
     MocapFormatError,
@@ -233,7 +234,7 @@ def _bone_vector(skeleton: Skeleton, index: int) -> np.ndarray:
     if not offsets:
         return np.zeros(3)
     if any(not np.allclose(o, offsets[0], rtol=0, atol=1e-12) for o in offsets):
-        raise ValueError(
+        raise InputError(
             f"joint {joint.name!r} has children at different offsets; an ASF bone has one end. "
             "Save this skeleton as BVH instead."
         )
@@ -244,9 +245,9 @@ def format_asf(skeleton: Skeleton) -> str:
     """The ASF text of ``skeleton`` (angles in degrees)."""
     root = skeleton.root
     if root.name != "root":
-        raise ValueError(f"an ASF skeleton's root must be called 'root', got {root.name!r}")
+        raise InputError(f"an ASF skeleton's root must be called 'root', got {root.name!r}")
     if _root_rotation_order(root.axis_order, root.dofs) != root.rotation_order:
-        raise ValueError(
+        raise InputError(
             f"the root's rotation order {root.rotation_order} differs from its axis order "
             f"{root.axis_order}; ASF composes the root rotations in axis order"
         )
@@ -268,12 +269,12 @@ def format_asf(skeleton: Skeleton) -> str:
     ]
     for i, joint in enumerate(skeleton.joints[1:], start=1):
         if joint.parent == 0 and np.any(joint.offset):
-            raise ValueError(
+            raise InputError(
                 f"joint {joint.name!r} hangs from the root at a nonzero offset; ASF bones start "
                 "at the root. Save this skeleton as BVH instead."
             )
         if _rotation_order([d for d in joint.dofs if d in ROTATIONS]) != joint.rotation_order:
-            raise ValueError(
+            raise InputError(
                 f"joint {joint.name!r}: rotation order {joint.rotation_order} cannot be written "
                 "as an ASF dof line (it composes the rotations in the listed order)"
             )

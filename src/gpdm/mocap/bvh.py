@@ -17,7 +17,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_write
 from .motion import Motion
@@ -203,6 +202,8 @@ def to_bvh_motion(motion: Motion) -> Motion:
             c = joint.rest_rotation
             angles = np.column_stack([own.pop(f"r{a.lower()}") for a in order])
             local = c @ euler_matrix(order, angles) @ c.T
+            from scipy.spatial.transform import Rotation  # on first use (0.5 s to import)
+
             zyx = Rotation.from_matrix(local).as_euler("ZYX", degrees=True)
             own.update(rz=zyx[:, 0], ry=zyx[:, 1], rx=zyx[:, 2])
             order = "ZYX"

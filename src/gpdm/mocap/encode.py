@@ -27,13 +27,25 @@ Root rotations (``root_rotation``):
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from ..errors import InputError
 from .layout import CMU_CHANNELS, WANG50_CHANNELS
 from .motion import Motion
 from .skeleton import TRANSLATIONS
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
+
+
+def _rotation():
+    """scipy's `Rotation` class, imported on first use (the import takes about 0.5 s)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
 
 PRESETS: dict[str, tuple[str, ...] | None] = {
     "nips62": CMU_CHANNELS,
@@ -49,8 +61,8 @@ def _root_rotations(angles: np.ndarray, order: str, rest: np.ndarray) -> Rotatio
     ``angles (T, 3)`` are Euler angles in degrees, one column per letter of ``order``
     (``M = R_{order[0]} R_{order[1]} R_{order[2]}``, intrinsic); ``rest (3, 3)`` is C.
     """
-    c = Rotation.from_matrix(rest)
-    return c * Rotation.from_euler(order, angles, degrees=True) * c.inv()
+    c = _rotation().from_matrix(rest)
+    return c * _rotation().from_euler(order, angles, degrees=True) * c.inv()
 
 
 def _euler_to_rotvec(
@@ -60,7 +72,7 @@ def _euler_to_rotvec(
 
     ``reference (3,)`` is Q as a rotation vector in degrees.
     """
-    q = Rotation.from_rotvec(reference, degrees=True)
+    q = _rotation().from_rotvec(reference, degrees=True)
     return (q.inv() * _root_rotations(angles, order, rest)).as_rotvec(degrees=True)
 
 
@@ -69,9 +81,10 @@ def _rotvec_to_euler(
 ) -> np.ndarray:
     """Euler angles ``(T, 3)`` in ``order`` (degrees) of ``M = C⁻¹ Q R C``: `_euler_to_rotvec`'s
     inverse, ``R`` the rotations of ``rotvec (T, 3)`` (degrees)."""
-    c = Rotation.from_matrix(rest)
-    q = Rotation.from_rotvec(reference, degrees=True)
-    local = c.inv() * q * Rotation.from_rotvec(rotvec, degrees=True) * c
+    rotation = _rotation()
+    c = rotation.from_matrix(rest)
+    q = rotation.from_rotvec(reference, degrees=True)
+    local = c.inv() * q * rotation.from_rotvec(rotvec, degrees=True) * c
     with warnings.catch_warnings():
         # at the singularity the split between the outer angles is arbitrary, but the
         # rotation (and so every decoded position) is still exact
@@ -109,9 +122,9 @@ class PoseEncoder:
 
     def __init__(self, preset: str = "nips62", root_rotation: str = "euler"):
         if preset not in PRESETS:
-            raise ValueError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+            raise InputError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
         if root_rotation not in ROOT_ROTATIONS:
-            raise ValueError(
+            raise InputError(
                 f"unknown root_rotation {root_rotation!r}; expected one of {list(ROOT_ROTATIONS)}"
             )
         self.preset = preset
@@ -122,25 +135,25 @@ class PoseEncoder:
         mean root orientation from one or more motions."""
         motions, _ = _as_list(motions)
         if not motions or not all(isinstance(m, Motion) for m in motions):
-            raise ValueError("fit needs a Motion or a non-empty list of Motions")
+            raise InputError("fit needs a Motion or a non-empty list of Motions")
         first = motions[0]
         for m in motions[1:]:
             if set(m.channels) != set(first.channels):
-                raise ValueError(
+                raise InputError(
                     "all training motions need the same channels; "
                     f"{sorted(set(m.channels) ^ set(first.channels))} differ"
                 )
         wanted = PRESETS[self.preset] or first.channels
         missing = [c for c in wanted if c not in first.channels]
         if missing:
-            raise ValueError(
+            raise InputError(
                 f"preset {self.preset!r} needs CMU channel names; the motion lacks {missing}. "
                 "Try preset='all' for other skeletons."
             )
         root = first.skeleton.root
         rotations = [f"{root.name}.r{axis}" for axis in "xyz"]
         if self.root_rotation == "rotvec" and not set(rotations) <= set(wanted):
-            raise ValueError(
+            raise InputError(
                 f"root_rotation='rotvec' needs the root rotation channels {rotations} among the "
                 f"encoded channels; root {root.name!r} has dofs {root.dofs} and preset "
                 f"{self.preset!r} selects {[c for c in rotations if c in wanted]}"
@@ -165,13 +178,13 @@ class PoseEncoder:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "channels_"):
-            raise ValueError("this PoseEncoder is not fitted yet; call fit or fit_transform first")
+            raise InputError("this PoseEncoder is not fitted yet; call fit or fit_transform first")
 
     def _ordered(self, motion: Motion) -> np.ndarray:
         """``motion.frames`` with columns in the training motion's channel order."""
         template = self._template.channels
         if set(motion.channels) != set(template):
-            raise ValueError(f"expected a motion with the training channels {list(template)}")
+            raise InputError(f"expected a motion with the training channels {list(template)}")
         index = {c: k for k, c in enumerate(motion.channels)}
         return motion.frames[:, [index[c] for c in template]]
 
@@ -191,7 +204,7 @@ class PoseEncoder:
         out = []
         for motion in motions:
             if len(motion) < 2:
-                raise ValueError(f"need at least 2 frames to compute velocities, got {len(motion)}")
+                raise InputError(f"need at least 2 frames to compute velocities, got {len(motion)}")
             frames = self._ordered(motion)
             columns = [self._template.channels.index(c) for c in self.channels_]
             Y = frames[:, columns].copy()
@@ -208,6 +221,46 @@ class PoseEncoder:
                 )
             out.append(Y)
         return out[0] if single else out
+
+    def missing_frames(self, lost: np.ndarray) -> np.ndarray:
+        """The frames of encoded poses that lost motion frames corrupt, as a mask ``(T,)``.
+
+        ``lost (T,)`` marks motion frames whose values are unknown. A root velocity
+        ``v_t = p_{t+1} - p_t`` reads the next frame, so the frame before each gap is corrupted
+        too (only in its velocity columns), and the last frame (a copy of the one before) when
+        the second-last is lost. Encoders without root translations return ``lost`` as it is.
+        """
+        self._check_fitted()
+        lost = np.asarray(lost)
+        if lost.dtype != bool or lost.ndim != 1:
+            raise InputError(
+                f"missing: expected a boolean mask of frames, got dtype {lost.dtype} and shape "
+                f"{lost.shape}"
+            )
+        if not self.velocity_columns_:
+            return lost
+        out = lost.copy()
+        out[:-1] |= lost[1:]
+        out[-1] |= len(lost) > 1 and lost[-2]
+        if out.all() and not lost.all():
+            raise InputError(
+                f"missing: {int(lost.sum())} of {len(lost)} frames are lost, and the frame "
+                "before each gap counts as missing too (its root velocity is the step into the "
+                "gap), which leaves no frame observed; keep at least two consecutive frames"
+            )
+        return out
+
+    def restore_observed(self, Y: np.ndarray, filled: np.ndarray, lost: np.ndarray) -> np.ndarray:
+        """``filled (T, D)`` with the known channels of ``Y (T, D)`` put back.
+
+        In the frames that `missing_frames` adds to ``lost`` (the frame before each gap) only
+        the root velocities were unknown: every other channel is restored from ``Y``.
+        """
+        out = np.array(filled, dtype=np.float64)
+        before = self.missing_frames(lost) & ~lost
+        kept = np.setdiff1d(np.arange(out.shape[1]), self.velocity_columns_)
+        out[np.ix_(before, kept)] = np.asarray(Y, dtype=np.float64)[np.ix_(before, kept)]
+        return out
 
     def fit_transform(self, motions: Motion | list[Motion]) -> np.ndarray | list[np.ndarray]:
         """`fit`, then `transform`."""
@@ -232,12 +285,12 @@ class PoseEncoder:
         for Yi, p0 in zip(Ys, starts, strict=True):
             Yi = np.asarray(Yi, dtype=np.float64)
             if Yi.ndim != 2 or Yi.shape[1] != len(self.channels_) or Yi.shape[0] < 1:
-                raise ValueError(
+                raise InputError(
                     f"expected Y of shape (T, {len(self.channels_)}) for preset "
                     f"{self.preset!r}, got {Yi.shape}"
                 )
             if not np.all(np.isfinite(Yi)):
-                raise ValueError("Y contains NaN or inf; expected finite pose vectors")
+                raise InputError("Y contains NaN or inf; expected finite pose vectors")
             frames = np.tile(self.mean_, (Yi.shape[0], 1))
             frames[:, columns] = Yi
             velocity = Yi[:-1, self.velocity_columns_]
@@ -262,7 +315,7 @@ class PoseEncoder:
         if start.shape == (width,):
             return np.tile(start, (n, 1))
         if start.shape != (n, width) or not np.all(np.isfinite(start)):
-            raise ValueError(
+            raise InputError(
                 f"expected a finite start position of shape ({width},) or ({n}, {width}), "
                 f"got {start.shape}"
             )

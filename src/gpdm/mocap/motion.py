@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from .skeleton import Skeleton, forward_kinematics
 
 
@@ -28,22 +29,22 @@ class Motion:
         frames = np.array(self.frames, dtype=np.float64)
         channels = tuple(self.channels)
         if frames.ndim != 2 or frames.shape[1] != len(channels):
-            raise ValueError(
+            raise InputError(
                 f"expected frames of shape (T, {len(channels)}) for {len(channels)} channels, "
                 f"got {frames.shape}"
             )
         if not np.all(np.isfinite(frames)):
             bad = np.argwhere(~np.isfinite(frames))[0]
-            raise ValueError(
+            raise InputError(
                 f"frames must be finite; frame {bad[0]} channel {channels[bad[1]]!r} is "
                 f"{frames[tuple(bad)]}"
             )
         if not (np.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"fps must be a positive number, got {self.fps}")
+            raise InputError(f"fps must be a positive number, got {self.fps}")
         missing = sorted(set(self.skeleton.channels) - set(channels))
         extra = sorted(set(channels) - set(self.skeleton.channels))
         if missing or extra or len(set(channels)) != len(channels):
-            raise ValueError(
+            raise InputError(
                 "channels must be the skeleton's channels, each once; "
                 f"missing {missing}, unknown {extra}, {len(channels)} given"
             )
@@ -64,7 +65,7 @@ class Motion:
     def subsample(self, k: int) -> Motion:
         """Every ``k``-th frame, starting with the first; ``fps`` divides by ``k``."""
         if not (isinstance(k, int | np.integer) and k >= 1):
-            raise ValueError(f"subsample needs a positive integer step, got {k!r}")
+            raise InputError(f"subsample needs a positive integer step, got {k!r}")
         return self[:: int(k)]
 
     def column(self, channel: str) -> np.ndarray:

@@ -19,7 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+from ..errors import InputError
 
 ROTATIONS = ("rx", "ry", "rz")
 TRANSLATIONS = ("tx", "ty", "tz")
@@ -27,6 +28,8 @@ TRANSLATIONS = ("tx", "ty", "tz")
 
 def euler_matrix(order: str, angles_deg: np.ndarray) -> np.ndarray:
     """Rotation matrices ``R_{order[0]} R_{order[1]} ...`` for angles ``(..., len(order))``."""
+    from scipy.spatial.transform import Rotation  # on first use: it takes 0.5 s to import
+
     angles = np.asarray(angles_deg, dtype=np.float64)
     if not order:
         return np.broadcast_to(np.eye(3), (*angles.shape[:-1], 3, 3)).copy()
@@ -58,12 +61,12 @@ class Joint:
         rot = [d for d in self.dofs if d in ROTATIONS]
         unknown = [d for d in self.dofs if d not in ROTATIONS + TRANSLATIONS]
         if unknown or len(set(self.dofs)) != len(self.dofs):
-            raise ValueError(
+            raise InputError(
                 f"joint {self.name!r}: expected distinct dofs from {ROTATIONS + TRANSLATIONS}, "
                 f"got {self.dofs}"
             )
         if sorted(self.rotation_order.lower()) != sorted(d[1] for d in rot):
-            raise ValueError(
+            raise InputError(
                 f"joint {self.name!r}: rotation_order {self.rotation_order!r} must name each "
                 f"rotation dof of {self.dofs} once"
             )
@@ -88,15 +91,15 @@ class Skeleton:
 
     def __post_init__(self):
         if not self.joints or self.joints[0].parent != -1:
-            raise ValueError("a skeleton needs a root joint (parent -1) first")
+            raise InputError("a skeleton needs a root joint (parent -1) first")
         for i, joint in enumerate(self.joints[1:], start=1):
             if not 0 <= joint.parent < i:
-                raise ValueError(
+                raise InputError(
                     f"joint {joint.name!r}: parent index {joint.parent} must come before it"
                 )
         names = [j.name for j in self.joints]
         if len(set(names)) != len(names):
-            raise ValueError(f"joint names must be unique, got {names}")
+            raise InputError(f"joint names must be unique, got {names}")
 
     @property
     def root(self) -> Joint:
@@ -149,7 +152,7 @@ def forward_kinematics(
     column = {name: k for k, name in enumerate(channels)}
     missing = [c for c in skeleton.channels if c not in column]
     if missing:
-        raise ValueError(f"frames lack the skeleton channels {missing}")
+        raise InputError(f"frames lack the skeleton channels {missing}")
     n = frames.shape[0]
     rotations: list[np.ndarray] = []
     positions = np.zeros((n, len(skeleton.point_names), 3))

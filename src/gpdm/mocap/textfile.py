@@ -10,8 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 
-class MocapFormatError(ValueError):
+
+class MocapFormatError(InputError):
     """A motion file (ASF, AMC or BVH) is corrupt, truncated or does not match its skeleton.
 
     The message names the file, the line number (1-based) and what was expected.

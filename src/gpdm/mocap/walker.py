@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .layout import CMU_CHANNELS, CMU_LAYOUT
 from .motion import Motion
 from .skeleton import Joint, Skeleton
@@ -148,9 +149,9 @@ def _curve(channel: str) -> tuple[float, tuple[tuple[int, float, float], ...]]:
 def synthetic_walk(n_frames: int = 160, fps: float = 60.0, seed: int = 0) -> Motion:
     """A synthetic walk of ``n_frames`` at ``fps`` on `walker_skeleton` (seeded noise)."""
     if not (isinstance(n_frames, int | np.integer) and n_frames >= 2):
-        raise ValueError(f"n_frames must be an integer >= 2, got {n_frames!r}")
+        raise InputError(f"n_frames must be an integer >= 2, got {n_frames!r}")
     if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps!r}")
+        raise InputError(f"fps must be a positive number, got {fps!r}")
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames) / fps
     phase = 2.0 * np.pi * t / _PERIOD

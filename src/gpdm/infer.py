@@ -1,0 +1,236 @@
+"""Inference with a learned model held: latents of new sequences, forecasts, fills, optimised paths.
+
+Each function takes a `gpdm.state.FittedState` and checked arrays (the estimator `gpdm.GPDM`
+checks what users pass) and minimises through `gpdm.optimize`:
+
+- `new_sequence_nll`: ``-ln p(Ỹ, X̃ | training)`` of a new sequence, the objective of
+  `infer_latents` (paper §2, "Multiple sequences"), built from the objective's named terms;
+- `optimize_trajectory`: a trajectory of maximal density after a fixed history (§3.2);
+- `forecast` (§3.3) and `fill_missing` (§3.4).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+from .init import interpolate_in_time
+from .kernels import map_cross, map_gram
+from .objective import Structure, latent_prior, scale_jacobian
+from .optimize import minimize_points
+from .predict import (
+    Predictor,
+    conditional_nll,
+    pairs_nll,
+    reconstruct_jit,
+    simulate_jit,
+    trajectory_nll,
+)
+from .state import FittedState
+
+#: how `new_sequence_nll` scores the observed poses of a new sequence
+LIKELIHOODS = ("mean", "joint")
+
+
+def check_likelihood(likelihood) -> None:
+    """Raise an `InputError` unless ``likelihood`` is one of `LIKELIHOODS`."""
+    if likelihood not in LIKELIHOODS:
+        raise InputError(
+            f"likelihood: expected one of {', '.join(map(repr, LIKELIHOODS))}, got {likelihood!r}"
+        )
+
+
+# ----------------------------------------------------------------- objectives of new points
+
+
+def pose_misfit(
+    X: jnp.ndarray, p: Predictor, Y_obs: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(½ Σ_t ‖(ỹ_t - μ_Y(x_t)) w‖², 0)``: how far the map's mean at ``X (T, d)`` misses poses.
+
+    Minimised alone, the least-squares projection of poses onto the latent space, frame by
+    frame (it starts `new_sequence_nll` near the data); times ``β3``, the data term of
+    `new_sequence_nll`'s ``likelihood="mean"``. The second value is a zero jitter, for the
+    calling convention of the densities.
+    """
+    R = (Y_obs - map_cross(X, p.map.inputs, p.beta) @ p.map.weights) * p.w
+    return 0.5 * jnp.sum(R * R), jnp.zeros(())
+
+
+def new_sequence_nll(
+    X_new: jnp.ndarray,
+    p: Predictor,
+    s: Structure,
+    Y_obs: jnp.ndarray,
+    observed: tuple[int, ...] | None,
+    balance: float,
+    likelihood: str,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(-ln p(Ỹ, X̃ | training), jitter)`` for a new sequence, the model fixed.
+
+    With ``X̃ = X_new (T, d)`` and its observed centred poses ``Ỹ = Y_obs``, the value is
+
+        [map term] - T_obs Σ ln w_k
+        + b [-ln p(pairs of X̃ | training pairs) + priors on the start of X̃]
+
+    (without dynamics, ``b`` times the unit Gaussian prior on every point of ``X̃``): the
+    objective's `scale_jacobian` and `latent_prior` with the dynamics term conditioned on the
+    training pairs. The map term is, for ``likelihood="joint"``,
+    ``-ln N(Ỹ W | k_Y(X̃) K_Y⁻¹ Y W, S_Y ⊗ I)`` with the map's full conditional covariance
+    ``S_Y``: then the value is ``L(training + new) - L(training)`` for the objective ``L`` of
+    Eq. 15 with full kernel matrices over both sequences (§2). For ``likelihood="mean"`` it is
+    ``-ln N(Ỹ W | μ_Y(X̃) W, β3⁻¹ I)``: each pose scored against the map's mean with the map's
+    noise variance only, so a pose the map explains poorly cannot be made cheap by moving its
+    point to where ``σ²_Y`` is large. ``observed`` indexes the frames of ``Y_obs`` into
+    ``X_new`` (None: all); ``s`` holds the dynamics settings.
+    """
+    check_likelihood(likelihood)
+    X_obs = X_new if observed is None else X_new[np.asarray(observed)]
+    if likelihood == "mean":
+        misfit, jit_y = pose_misfit(X_obs, p, Y_obs)
+        L_map = p.beta[2] * misfit + 0.5 * Y_obs.size * jnp.log(2.0 * math.pi / p.beta[2])
+    else:
+        K_cross = map_cross(X_obs, p.map.inputs, p.beta)
+        R = (Y_obs - K_cross @ p.map.weights) * p.w
+        L_map, jit_y = conditional_nll(map_gram(X_obs, p.beta), K_cross, p.map.inverse, R)
+    L_map = L_map + scale_jacobian(X_obs.shape[0], p.w)
+    L_dyn, jit_x = latent_prior(X_new, s.sequence(X_new.shape[0])), jnp.zeros(())
+    if s.kernel is not None:
+        pairs, jit_x = pairs_nll(p, s, X_new)
+        L_dyn = L_dyn + pairs
+    return L_map + balance * L_dyn, jnp.maximum(jit_y, jit_x)
+
+
+#: ``((value, jitter), ∂value/∂X_new)`` of `new_sequence_nll`
+new_sequence_value_and_grad = jax.jit(
+    jax.value_and_grad(new_sequence_nll, has_aux=True),
+    static_argnames=("s", "observed", "balance", "likelihood"),
+)
+#: ``((value, 0), ∂value/∂X)`` of `pose_misfit`
+pose_misfit_value_and_grad = jax.jit(jax.value_and_grad(pose_misfit, has_aux=True))
+#: ``((value, jitter), ∂value/∂X_new)`` of `gpdm.predict.trajectory_nll`
+trajectory_value_and_grad = jax.jit(
+    jax.value_and_grad(trajectory_nll, has_aux=True), static_argnames="s"
+)
+
+
+# ----------------------------------------------------------------- algorithms
+
+
+def nearest_latents(
+    Y_new: np.ndarray,
+    missing: np.ndarray | None,
+    Y_train: np.ndarray,
+    X_train: np.ndarray,
+    w: np.ndarray,
+) -> np.ndarray:
+    """Initial latents of a new sequence: the latent point of the nearest training pose.
+
+    Each observed frame of ``Y_new (T, D)`` (centred) takes the latent point of the training
+    pose ``Y_train (N_obs, D)`` nearest in the ``W``-scaled distance ``‖(y - y') w‖`` (the
+    metric of the map GP's likelihood). Returns ``(n_observed, d)`` for the observed frames
+    (``missing (T,)`` False, or all frames).
+    """
+    seen = slice(None) if missing is None else ~missing
+    A, B = Y_new[seen] * w, Y_train * w
+    dist = np.sum(A * A, 1)[:, None] - 2.0 * A @ B.T + np.sum(B * B, 1)[None, :]
+    return X_train[np.argmin(dist, axis=1)]
+
+
+def optimize_trajectory(
+    state: FittedState, history: np.ndarray, X0: np.ndarray, max_iter: int
+) -> np.ndarray:
+    """The points after ``history (h, d)`` maximising the trajectory density, from ``X0 (n, d)``.
+
+    The training latents and hyperparameters stay fixed (§3.2); the result's density is never
+    below that of ``X0``.
+    """
+    fixed = jnp.asarray(history)
+    p, s = state.predictor, state.dynamics
+    return minimize_points(
+        lambda X: trajectory_value_and_grad(X, p, s, fixed), X0, max_iter=max_iter
+    ).X
+
+
+def infer_latents(
+    state: FittedState,
+    Yc: np.ndarray,
+    mask: np.ndarray | None,
+    X0: np.ndarray | None,
+    likelihood: str,
+    max_iter: int,
+) -> np.ndarray:
+    """Latent points ``(T, d)`` of a new sequence of centred poses ``Yc (T, D)``.
+
+    Minimises `new_sequence_nll` with the model held. With ``X0=None`` each observed frame
+    starts at the latent point of the nearest training pose (`nearest_latents`), refined by
+    least squares on the map's mean (`pose_misfit`); missing frames (``mask`` True) start on a
+    cubic spline in time through those points.
+    """
+    p, s = state.predictor, state.dynamics
+    observed = None if mask is None else tuple(int(i) for i in np.flatnonzero(~mask))
+    Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
+    if X0 is None:
+        Y_train = np.concatenate(state.Y)[state.structure.observed_index()]
+        X_seen = nearest_latents(Yc, mask, Y_train, np.asarray(p.map.inputs), state.w)
+        X_seen = minimize_points(
+            lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
+        ).X
+        X0 = np.zeros((len(Yc), state.latent_dim))
+        if mask is None:
+            X0[:] = X_seen
+        else:
+            X0[~mask] = X_seen
+            X0 = interpolate_in_time(X0, mask)
+    balance = state.structure.balance
+    return minimize_points(
+        lambda X: new_sequence_value_and_grad(X, p, s, Y_obs, observed, balance, likelihood),
+        X0,
+        max_iter=max_iter,
+    ).X
+
+
+def forecast(
+    state: FittedState,
+    Yc: np.ndarray,
+    mask: np.ndarray | None,
+    horizon: int,
+    optimize: bool,
+    likelihood: str,
+    max_iter: int,
+) -> np.ndarray:
+    """Poses ``(horizon, D)`` in data units after the centred observed poses ``Yc (T, D)``.
+
+    Infers the observed frames' latents (`infer_latents`), mean-predicts ``horizon`` points
+    from the last ``order`` of them, optionally optimises that prediction with all inferred
+    latents as the fixed history (`optimize_trajectory`), and maps the points by the map's mean.
+    """
+    history = infer_latents(state, Yc, mask, None, likelihood, max_iter)
+    X = np.asarray(simulate_jit(state.predictor, state.dynamics, history[-state.order :], horizon))
+    if optimize:
+        X = optimize_trajectory(state, history, X, max_iter)
+    return np.asarray(reconstruct_jit(state.predictor, X)[0])
+
+
+def fill_missing(
+    state: FittedState, Y: np.ndarray, mask: np.ndarray, likelihood: str, max_iter: int
+) -> np.ndarray:
+    """``Y (T, D)`` (data units) with the frames where ``mask`` is True estimated as ``μ_Y(x)``.
+
+    A training sequence (the same observed values and mask) uses its learned latents; any
+    other sequence first gets latents from `infer_latents`. Observed frames are returned as
+    they are.
+    """
+    filled = np.array(Y, dtype=np.float64)
+    if not mask.any():
+        return filled
+    Yc = np.where(mask[:, None], 0.0, Y - state.mean)
+    X = state.training_latents(Yc, mask)
+    if X is None:
+        X = infer_latents(state, Yc, mask, None, likelihood, max_iter)
+    filled[mask] = np.asarray(reconstruct_jit(state.predictor, X[mask])[0])
+    return filled

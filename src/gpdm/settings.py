@@ -1,0 +1,284 @@
+"""Settings: every option that decides what a GPDM learns, in one frozen, checked record.
+
+`Settings` is the one list of them: the `gpdm.GPDM` constructor takes exactly its fields, model
+files store them (`Settings.to_json`, `Settings.from_json`), and ``gpdm info`` shows them.
+Options that only change how a fit is watched (a progress bar, a callback) are not settings.
+
+Learning methods (``learning``; TPAMI §4, ``../shared/paper/tpami-notes.md``):
+
+=============  ===============================================================================
+``"map"``      the NIPS paper's MAP: X, α, β and W maximise the posterior of Eq. 15
+``"balanced"`` TPAMI's B-GPDM: the same with the dynamics term weighted by ``balance``
+               (default ``"auto"`` = D/d)
+``"fixed"``    TPAMI's fixed α: the dynamics hyperparameters held at ``fix_dynamics``
+               (default `gpdm.kernels.TPAMI_ALPHA` for first-order linear+RBF dynamics)
+=============  ===============================================================================
+
+``learning=None`` (the default) picks the learning that the other options imply:
+``"fixed"`` when ``fix_dynamics`` holds values (or True), ``"balanced"`` when ``balance`` is
+not 1, else the default learning `DEFAULT_LEARNING`. A ``balance`` or ``fix_dynamics`` that
+does not belong to an explicitly named learning is an error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .errors import InputError
+from .kernels import DEFAULT_BETA, TPAMI_ALPHA, DynamicsKernel
+from .validate import (
+    check_choice,
+    check_count,
+    check_w_prior,
+    make_kernel,
+    positive_float,
+    positive_vector,
+    resolve_balance,
+)
+
+LEARNINGS = ("map", "balanced", "fixed")
+DEFAULT_LEARNING = "map"
+W_UPDATES = ("gradient", "closed_form")
+INITS = ("pca", "random")
+
+
+def _optional_tuple(value):
+    """Lists and arrays as tuples (hashable, JSON-like); other values unchanged."""
+    if isinstance(value, list | tuple | np.ndarray):
+        return tuple(float(v) for v in np.asarray(value, dtype=np.float64).ravel())
+    return value
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every result-deciding option of a GPDM (see the `gpdm.GPDM` docstring for each).
+
+    Construction checks each value on its own; checks that need the data (``latent_dim``
+    against D) happen in `Settings.resolve`.
+    """
+
+    latent_dim: int = 3
+    dynamics: str | None = "linear+rbf"
+    order: int = 1
+    velocity: bool = False
+    dt: float = 1.0
+    ard: bool = False
+    learning: str | None = None
+    balance: float | str | None = None
+    fix_dynamics: bool | tuple[float, ...] | None = None
+    w_prior_variance: float | None = 1e6
+    fix_beta1: bool = True
+    hyper_bounds: tuple[float, float] = (1e-6, 1e6)
+    alpha_init: tuple[float, ...] | None = None
+    beta_init: tuple[float, ...] | None = None
+    w_update: str = "gradient"
+    w_every: int = 10
+    init: str = "pca"
+    seed: int = 0
+    max_iter: int = 1000
+    ftol: float = 1e-10
+    gtol: float = 1e-6
+    two_stage_gaps: bool | str = "auto"
+
+    def __post_init__(self) -> None:
+        for name in ("fix_dynamics", "alpha_init", "beta_init", "hyper_bounds"):
+            object.__setattr__(self, name, _optional_tuple(getattr(self, name)))
+        check_count(self.latent_dim, "latent_dim")
+        kernel = self.kernel
+        for name in ("velocity", "ard", "fix_beta1"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise InputError(f"{name}: expected True or False, got {getattr(self, name)!r}")
+        positive_float(self.dt, "dt", "a positive time step")
+        check_w_prior(self.w_prior_variance)
+        if len(self.hyper_bounds) != 2:
+            raise InputError(f"hyper_bounds: expected (low, high), got {self.hyper_bounds!r}")
+        low, high = (positive_float(v, "hyper_bounds") for v in self.hyper_bounds)
+        if not low < high:
+            raise InputError(
+                f"hyper_bounds: expected (low, high) with low < high, got {(low, high)}"
+            )
+        if self.beta_init is not None:
+            positive_vector(self.beta_init, 3, "beta_init", ("β1", "β2", "β3"))
+        if self.alpha_init is not None and kernel is not None:
+            positive_vector(self.alpha_init, kernel.n_alpha, "alpha_init", kernel.param_names)
+        check_choice(self.w_update, W_UPDATES, "w_update")
+        check_choice(self.init, INITS, "init")
+        check_count(self.w_every, "w_every")
+        check_count(self.seed, "seed", least=0)
+        check_count(self.max_iter, "max_iter")
+        positive_float(self.ftol, "ftol")
+        positive_float(self.gtol, "gtol")
+        if self.two_stage_gaps not in (True, False, "auto"):
+            raise InputError(
+                f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
+            )
+        self._learning_parts()  # checks learning, balance and fix_dynamics together
+
+    # ------------------------------------------------------------- derived values
+
+    @property
+    def kernel(self) -> DynamicsKernel | None:
+        """The dynamics kernel, or None for the GPLVM (``dynamics=None``)."""
+        return make_kernel(self.dynamics, self.order, self.ard)
+
+    @property
+    def method(self) -> str:
+        """The learning method, ``learning`` or the one the options imply (module docstring)."""
+        return self._learning_parts()[0]
+
+    def _learning_parts(self) -> tuple[str, float | str, tuple[float, ...] | None]:
+        """``(method, balance, held α or None)`` after the rules of the module docstring."""
+        given_fixed = self.fix_dynamics not in (None, False)
+        given_balance = self.balance is not None and not (
+            not isinstance(self.balance, str) and _is_one(self.balance)
+        )
+        method = self.learning
+        if method is None:
+            method = "fixed" if given_fixed else "balanced" if given_balance else DEFAULT_LEARNING
+        check_choice(method, LEARNINGS, "learning")
+        kernel = self.kernel
+        if kernel is None and method == "fixed":
+            raise InputError(
+                "learning='fixed': a model without dynamics (dynamics=None, the GPLVM) has no "
+                "dynamics hyperparameters to hold; use learning='map' or give dynamics"
+            )
+        if given_balance and method != "balanced":
+            raise InputError(
+                f"balance={self.balance!r} belongs to learning='balanced', not {method!r}; "
+                "drop balance or set learning='balanced'"
+            )
+        if given_fixed and method != "fixed":
+            raise InputError(
+                f"fix_dynamics belongs to learning='fixed', not {method!r}; drop fix_dynamics "
+                "or set learning='fixed'"
+            )
+        balance: float | str = 1.0
+        if method == "balanced":
+            balance = "auto" if self.balance is None else self.balance
+            if not isinstance(balance, str):
+                positive_float(balance, "balance", "a positive number or 'auto'")
+            elif balance != "auto":
+                raise InputError(f"balance: expected a positive number or 'auto', got {balance!r}")
+        held = None
+        if method == "fixed":
+            held = self._held_alpha(kernel)
+        return method, balance, held
+
+    def _held_alpha(self, kernel: DynamicsKernel) -> tuple[float, ...]:
+        if isinstance(self.fix_dynamics, tuple):
+            values = self.fix_dynamics
+            name = "fix_dynamics"
+        elif self.fix_dynamics is True:
+            values = self.alpha_init or kernel.default_alpha()
+            name = "alpha_init"
+        elif kernel.name == "linear+rbf" and kernel.n_alpha == len(TPAMI_ALPHA):
+            values, name = TPAMI_ALPHA, "fix_dynamics"
+        else:
+            raise InputError(
+                f"learning='fixed': TPAMI's fixed values are for first-order linear+RBF "
+                f"dynamics; for {kernel.name!r} (order {kernel.order}) give "
+                f"fix_dynamics=({', '.join(kernel.param_names)})"
+            )
+        return tuple(positive_vector(values, kernel.n_alpha, name, kernel.param_names))
+
+    def resolve(self, D: int) -> Resolved:
+        """The numbers a fit on ``D``-channel data uses: balance factor, initial α and β."""
+        if not 1 <= self.latent_dim < D:
+            raise InputError(
+                f"latent_dim: expected 1 <= latent_dim < D = {D} (the number of channels), "
+                f"got {self.latent_dim}; a latent space is only useful when smaller than the data"
+            )
+        method, balance, held = self._learning_parts()
+        kernel = self.kernel
+        beta = np.asarray(DEFAULT_BETA if self.beta_init is None else self.beta_init, float)
+        if kernel is None:
+            alpha = np.ones(0)
+        elif held is not None:
+            alpha = np.asarray(held)
+        else:
+            alpha = np.asarray(self.alpha_init or kernel.default_alpha(), dtype=np.float64)
+        return Resolved(
+            method=method,
+            balance=resolve_balance(balance, D, self.latent_dim),
+            alpha0=alpha,
+            beta0=beta,
+            free_alpha=kernel is not None and held is None,
+            free_beta=(not self.fix_beta1, True, True),
+        )
+
+    # ------------------------------------------------------------- changes and files
+
+    def replace(self, **changes) -> Settings:
+        """A copy with some settings changed (checked again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict:
+        """The settings as JSON values (tuples become lists)."""
+        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls, data: dict) -> Settings:
+        """Settings from `to_json`'s dict; missing names take their defaults.
+
+        Unknown names are an error. Model files of format 1 and 2 stored only the model
+        settings of their time (no learning, bounds or tolerances): those load with the
+        defaults of today, and ``learning`` follows from their ``balance`` and
+        ``fix_dynamics`` as for ``learning=None``; ``fix_dynamics=False`` meant "learn α".
+        """
+        if not isinstance(data, dict):
+            raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
+        values = dict(data)
+        if values.get("fix_dynamics") is False:
+            values["fix_dynamics"] = None
+        return settings_from(values)
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """What `Settings.resolve` gives a fit.
+
+    Attributes:
+        method: the learning method; balance: the factor ``b`` on the dynamics term;
+        alpha0, beta0: initial (or held) hyperparameters, paper order;
+        free_alpha: α is learned; free_beta: which of (β1, β2, β3) are learned.
+    """
+
+    method: str
+    balance: float
+    alpha0: np.ndarray
+    beta0: np.ndarray
+    free_alpha: bool
+    free_beta: tuple[bool, bool, bool]
+
+
+def _is_one(value) -> bool:
+    try:
+        return float(value) == 1.0
+    except (TypeError, ValueError):
+        return False
+
+
+def _jsonable(value):
+    if isinstance(value, tuple | list):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+#: the setting names, in order: the constructor's keywords and the model files' keys
+NAMES: tuple[str, ...] = tuple(f.name for f in fields(Settings))
+
+
+def settings_from(values: dict) -> Settings:
+    """`Settings` from a dict of names, raising `InputError` for an unknown name."""
+    unknown = sorted(set(values) - set(NAMES))
+    if unknown:
+        raise InputError(
+            f"unknown setting(s) {', '.join(map(repr, unknown))}; expected some of "
+            f"{', '.join(NAMES)}"
+        )
+    return Settings(**values)

@@ -1,0 +1,149 @@
+"""The fitted state of a GPDM: data, settings, learned values and the factorised predictor, frozen.
+
+A `FittedState` is built once, when a fit ends, a model is loaded or a state is given
+(`FittedState.build`), and never changes: its arrays are read-only NumPy copies and its
+predictor (the training kernels factorised once, `gpdm.predict.Predictor`) is made from those
+same arrays, so a prediction can never answer from values other than the ones the state shows.
+A different state (a refit, other values) is a new object.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .objective import Structure, evaluate, structure
+from .predict import Predictor, build_predictor
+from .runtime import compute
+from .settings import Settings
+
+
+def frozen(a, dtype=np.float64) -> np.ndarray:
+    """A read-only copy of ``a``."""
+    out = np.array(a, dtype=dtype)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class FitInfo:
+    """How the state was reached.
+
+    Attributes:
+        value: the objective ``L`` at the state.
+        history: ``L`` after each optimiser iteration (read-only; empty when not fitted here).
+        n_iter, n_eval: optimiser iterations and objective evaluations (None when not fitted).
+        converged: whether the optimiser met its tolerances (None when not fitted).
+        message: the optimiser's message (None when not fitted).
+    """
+
+    value: float
+    history: np.ndarray
+    n_iter: int | None = None
+    n_eval: int | None = None
+    converged: bool | None = None
+    message: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class FittedState:
+    """A learned GPDM (see the module docstring). Build it with `FittedState.build`.
+
+    Attributes:
+        settings: the `Settings` it was learned with.
+        Y: centred training poses, a tuple of read-only ``(T_i, D)`` arrays.
+        X: their latent points, read-only ``(T_i, d)`` arrays.
+        alpha, beta, w: hyperparameters (paper order) and channel scales, read-only.
+        mean: the centring vector ``(D,)``, read-only.
+        missing: read-only missing-frame masks ``(T_i,)``, or None.
+        structure: the objective's static structure (layout, kernel, balance, observed frames).
+        fit: a `FitInfo`.
+        predictor: the training kernels factorised once.
+    """
+
+    settings: Settings
+    Y: tuple[np.ndarray, ...]
+    X: tuple[np.ndarray, ...]
+    alpha: np.ndarray
+    beta: np.ndarray
+    w: np.ndarray
+    mean: np.ndarray
+    missing: tuple[np.ndarray, ...] | None
+    structure: Structure
+    fit: FitInfo
+    predictor: Predictor
+
+    @classmethod
+    @compute
+    def build(
+        cls,
+        settings: Settings,
+        Y: Sequence[np.ndarray],
+        X: Sequence[np.ndarray],
+        alpha,
+        beta,
+        w,
+        mean,
+        missing: Sequence[np.ndarray] | None,
+        fit: FitInfo | None = None,
+    ) -> FittedState:
+        """Freeze checked values into a state and factorise its kernels.
+
+        ``Y`` are centred poses per sequence (missing frames' values are not used); with
+        ``fit=None`` the objective is evaluated here (raising for values that do not fit).
+        """
+        Y = tuple(frozen(a) for a in Y)
+        X = tuple(frozen(a) for a in X)
+        masks = None if missing is None else tuple(frozen(m, bool) for m in missing)
+        D = Y[0].shape[1]
+        resolved = settings.resolve(D)
+        s = structure(
+            [len(a) for a in Y],
+            settings.kernel,
+            velocity=settings.velocity,
+            dt=settings.dt,
+            balance=resolved.balance,
+            w_prior_variance=settings.w_prior_variance,
+            masks=masks,
+        )
+        alpha = frozen(np.ones(0) if s.kernel is None else alpha)
+        beta, w, mean = frozen(beta), frozen(w), frozen(mean)
+        if fit is None:
+            fit = FitInfo(evaluate(Y, X, alpha, beta, w, s)[0], frozen(np.zeros(0)))
+        Y_obs = np.concatenate(Y)[s.observed_index()]
+        predictor = build_predictor(np.concatenate(X), Y_obs, alpha, beta, w, mean, s)
+        return cls(settings, Y, X, alpha, beta, w, mean, masks, s, fit, predictor)
+
+    @property
+    def latent_dim(self) -> int:
+        return self.X[0].shape[1]
+
+    @property
+    def n_channels(self) -> int:
+        return self.mean.shape[0]
+
+    @property
+    def order(self) -> int:
+        return self.structure.order
+
+    @property
+    def dynamics(self) -> Structure:
+        """The dynamics settings alone: the static key of the prediction functions."""
+        return self.structure.dynamics_only()
+
+    @compute
+    def neg_log_posterior(self) -> float:
+        """The objective ``L`` of Eq. 15 at this state (evaluated anew)."""
+        return evaluate(self.Y, self.X, self.alpha, self.beta, self.w, self.structure)[0]
+
+    def training_latents(self, Y: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+        """The latents of the training sequence equal to centred ``Y (T, D)`` on its observed
+        frames, with the same ``mask``; None when there is none."""
+        for j, (Yt, Xt) in enumerate(zip(self.Y, self.X)):
+            mt = np.zeros(len(Yt), bool) if self.missing is None else self.missing[j]
+            if Yt.shape == Y.shape and np.array_equal(mt, mask):
+                if np.array_equal(Y[~mask], Yt[~mask]):
+                    return Xt
+        return None
