@@ -19,7 +19,6 @@ from pathlib import Path
 import common
 import fig3
 import forecast
-import tpami
 
 from gpdm.atomic import atomic_write
 
@@ -36,6 +35,85 @@ PAPER = {
     "frames_ahead": 8,
     # NIPS 2005 Figs. 2-4 and §3.4: 3-D latent spaces
     "latent_dim": 3,
+    # Wang, Fleet & Hertzmann, TPAMI 30(2) 2008, Table 1 (four-walker models; our notation,
+    # ../shared/paper/tpami-notes.md), by learning
+    "tpami_table1": {
+        "map": {"snr_alpha": 6.47, "cls_alpha": 0.32, "snr_beta": 34.0, "cls_beta": 0.54},
+        "balanced": {"snr_alpha": 940, "cls_alpha": 1.44, "snr_beta": 5.23, "cls_beta": 0.77},
+        "fixed": {"snr_alpha": 100, "cls_alpha": 2.24, "snr_beta": 9.32, "cls_beta": 1.43},
+        "two_stage": {"snr_alpha": 18.0, "cls_alpha": 0.75, "snr_beta": 45.0, "cls_beta": 1.34},
+    },
+    # TPAMI Table 2: fill errors of the four-walker models, by test trial
+    "tpami_table2": {
+        "map": {
+            "35_03": 58.06,
+            "12_02": 48.51,
+            "16_21": 72.28,
+            "12_03": 57.46,
+            "07_01": 84.16,
+            "07_02": 85.58,
+            "08_01": 87.77,
+            "08_02": 97.15,
+            "average": 73.87,
+        },
+        "balanced": {
+            "35_03": 12.15,
+            "12_02": 37.06,
+            "16_21": 32.87,
+            "12_03": 40.40,
+            "07_01": 65.38,
+            "07_02": 64.47,
+            "08_01": 70.05,
+            "08_02": 72.11,
+            "average": 49.31,
+        },
+        "fixed": {
+            "35_03": 16.32,
+            "12_02": 30.95,
+            "16_21": 73.46,
+            "12_03": 26.00,
+            "07_01": 42.41,
+            "07_02": 56.70,
+            "08_01": 114.86,
+            "08_02": 102.12,
+            "average": 57.85,
+        },
+        "two_stage": {
+            "35_03": 20.74,
+            "12_02": 26.60,
+            "16_21": 53.13,
+            "12_03": 23.16,
+            "07_01": 68.69,
+            "07_02": 64.43,
+            "08_01": 72.61,
+            "08_02": 90.80,
+            "average": 52.52,
+        },
+        "KNN-15": {
+            "35_03": 17.88,
+            "12_02": 33.99,
+            "16_21": 47.26,
+            "12_03": 30.89,
+            "07_01": 75.28,
+            "07_02": 65.93,
+            "08_01": 90.57,
+            "08_02": 83.14,
+            "average": 55.62,
+        },
+        "spline": {
+            "35_03": 62.98,
+            "12_02": 67.35,
+            "16_21": 100.10,
+            "12_03": 64.27,
+            "07_01": 90.83,
+            "07_02": 93.45,
+            "08_01": 139.75,
+            "08_02": 128.01,
+            "average": 93.34,
+        },
+    },
+    # TPAMI's training walkers; 10_04 has no public copy
+    "tpami_train": ("35_02", "10_04", "12_01", "16_15"),
 }
 
 HERE = Path(__file__).resolve().parent
@@ -104,29 +182,20 @@ def inf(value: float | None) -> float:
     return math.inf if value is None else value
 
 
-def tpami_fits(t: dict) -> tuple[dict, list[str], list[str]]:
-    """The TPAMI experiment's fits ``{"<data> <method>": numbers}``, those with learned α, and
-    those of them that ended with a noise precision (the last α or β) at the box."""
-    fits = {
-        f"{data} {method}": n
-        for data, r in t["results"].items()
-        for method, n in r["methods"].items()
-    }
-    learned = [name for name, n in fits.items() if "fix_dynamics" not in n["settings"]]
-    at_box = [
-        name
-        for name in learned
-        if {f"alpha{len(fits[name]['alpha'])}", f"beta{len(fits[name]['beta'])}"}
-        & set(fits[name]["at_bounds"])
-    ]
-    return fits, learned, at_box
+def tpami_fits(t: dict) -> tuple[list[str], list[str]]:
+    """The TPAMI experiment's learnings that did not converge, and those whose noise
+    precision (the last α or β) ended at the box."""
+    learnings = t["learnings"]
+    stopped = [name for name, n in learnings.items() if not n["converged"]]
+    at_box = [name for name, n in learnings.items() if {"alpha4", "beta3"} & set(n["at_box"])]
+    return stopped, at_box
 
 
 def intro(numbers: dict[str, dict]) -> list[str]:
     """The title and what holds for every experiment."""
     t = numbers["tpami"]
-    fits, learned, at_box = tpami_fits(t)
-    stopped = [name for name, n in fits.items() if n["n_iter"] >= t["max_iter"]]
+    learnings = list(t["learnings"])
+    stopped, at_box = tpami_fits(t)
     longest = max(n["seconds"] for n in numbers.values())
     return [
         "# Reproducing the paper",
@@ -135,10 +204,10 @@ def intro(numbers: dict[str, dict]) -> list[str]:
         "`docs/results/*.json` (one run each, on the CPU machine this project is built on; the "
         f"longest took {longest:.0f} s). Data: CMU motion capture, encoded `nips62` (angles in "
         f"degrees) unless said otherwise; {PAPER['latent_dim']}-D latent spaces, as in the paper. "
-        f"In the TPAMI experiment {which(stopped, fits, 'fit')} ran the full `max_iter` "
-        f"iterations and a noise precision ended at the box for {which(at_box, learned, 'fit')} "
-        "with learned α (docs/model.md): where a fit stops at either, its learned-α results "
-        "depend on both, so they are given for the settings named.",
+        f"In the TPAMI experiment {which(stopped, learnings, 'learning')} stopped at `max_iter` "
+        f"before converging and a noise precision ended at the box for "
+        f"{which(at_box, learnings, 'learning')} (docs/model.md): where a fit stops at either, "
+        "its results depend on both, so they are given for the settings named.",
         "",
     ]
 
@@ -624,75 +693,93 @@ def missing_prose(m: dict) -> list[str]:
     ]
 
 
+TABLE1_ROWS = (
+    ("snr_alpha", "SNR(α) = √((α1+α3)α4)"),
+    ("cls_alpha", "CLS(α) = α2^(-1/2)"),
+    ("snr_beta", "SNR(β) = √(β1β3)"),
+    ("cls_beta", "CLS(β) = β2^(-1/2)"),
+)
+
+
+def _label(name: str, default: str) -> str:
+    return f"{name} (default)" if name == default else name
+
+
 def tpami_section(t: dict) -> list[str]:
-    data = "; ".join(
-        f"the {label}, {listing(r['trials'])}"
-        + (" as separate sequences" if len(r["trials"]) > 1 else "")
-        + f" at {r['fps']:g} Hz ({'+'.join(map(str, r['frames']))} frames)"
-        for label, r in t["results"].items()
-    )
-    return [
-        "## TPAMI: MAP, balanced and fixed-α learning "
-        f"(`experiments/tpami.py`, {t['seconds']:.0f} s)",
+    """TPAMI Tables 1 and 2: ours for every learning beside TPAMI's numbers."""
+    learnings, base = t["learnings"], t["baselines"]
+    names = list(learnings)
+    paper1, paper2 = PAPER["tpami_table1"], PAPER["tpami_table2"]
+    train = ", ".join(f"{trial} ({n} frames)" for trial, n in t["train"].items())
+    missing_walker = [w for w in PAPER["tpami_train"] if w not in t["train"]]
+    lines = [
+        f"## TPAMI Tables 1 and 2 (`experiments/tpami.py`, {t['seconds']:.0f} s)",
         "",
         "![TPAMI](results/tpami.png)",
         "",
-        f"Linear+RBF GPDMs of {data}; {t['max_iter']} L-BFGS iterations. As in TPAMI Table 1, "
-        "the signal-to-noise ratio and characteristic length scale of each kernel (SNR = "
-        "sqrt(scale · noise precision), CLS the inverse square root of the inverse width; "
-        "`gpdm.report.snr_and_length_scales`). The mean-prediction runs "
-        f"{t['horizon_s']:g} s from each sequence's last latent point. Over its second half: "
-        "its spread over the training spread (near one on a cycle of the data's size), the "
-        "median distance of its points to the training latents over that spread, and its mean "
-        "step over the mean training step. Over all of it: the steps before it first leaves "
-        "the training latents by more than one spread, and how many sequences' predictions "
-        "never do (medians over the sequences).",
+        f"Three sequences of one {PAPER['latent_dim']}-D latent space: {train} at 30 Hz, "
+        f"`wang50`, first-order linear+RBF dynamics, every learning with the defaults. TPAMI's "
+        f"training set also had {listing(missing_walker)}, which no public copy has, so no "
+        "number here can match TPAMI's exactly: compare each learning with the baselines of "
+        "the same run as well.",
         "",
-        tpami.table(t["results"]),
+        "Table 1 (ours / TPAMI):",
+        "",
+        "| | " + " | ".join(_label(n, t["default"]) for n in names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for key, label in TABLE1_ROWS:
+        cells = [
+            f"{learnings[n][key]:.3g} / {paper1[n][key]:g}"
+            if n in paper1
+            else f"{learnings[n][key]:.3g}"
+            for n in names
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    columns = [*names, "KNN-15", "spline"]
+    errors = {n: learnings[n]["fill"] for n in names} | base
+    lines += [
+        "",
+        "Table 2: fill error (RMS over the 31 missing frames of the per-frame Euclidean error "
+        "over the 50 channels, mean of 12 windows; ours / TPAMI):",
+        "",
+        "| test | " + " | ".join(_label(n, t["default"]) for n in columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    for trial in [*t["test"], "average"]:
+        cells = [
+            f"{errors[n][trial]:.2f}"
+            + (f" / {paper2[n][trial]:.2f}" if trial in paper2.get(n, {}) else "")
+            for n in columns
+        ]
+        lines.append(f"| {trial} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "TPAMI's averages are over its eight test trials; ours over the "
+        f"{len(t['test'])} that are here ({listing(t['test'])})"
+        + (
+            f"; {listing(list(t['unavailable']))} could not be had (no network)."
+            if t["unavailable"]
+            else "."
+        ),
         "",
     ]
+    return lines
 
 
 def tpami_prose(t: dict) -> list[str]:
-    """TPAMI's claim against the runs: where MAP, balanced and fixed-α predictions go."""
-    results = t["results"]
-    _, learned, at_box = tpami_fits(t)
-
-    def each(method: str, show) -> list[str]:
-        """``show`` of the method's numbers for each data set."""
-        return [show(r["methods"][method]) for r in results.values()]
-
-    def summary(method: str) -> str:
-        """The method's box, and per data set the sequences that stay and the large jumps."""
-        stays = each(
-            method, lambda n: f"{n['summary']['stay_on_data']}/{len(n['mean_prediction'])}"
-        )
-        jumps = each(method, lambda n: f"{n['summary']['large_jumps']}")
-        bounds = dict.fromkeys(each(method, lambda n: box(n["hyper_bounds"])))
-        return (
-            f"{method}, box {listing(bounds)}: {listing(stays)} stay, {listing(jumps)} large jumps"
-        )
-
-    def kept(method: str) -> int:
-        """How many sequences' predictions stay on the data, over the data sets."""
-        return sum(r["methods"][method]["summary"]["stay_on_data"] for r in results.values())
-
-    methods = next(iter(results.values()))["methods"]
-    box_effect = kept("balanced 1e4") - kept("balanced 1e6")
-    balance_effect = kept("balanced 1e6") - kept("MAP")
-    steps = each("MAP", lambda n: f"{n['summary']['steps_on_data']:.0f}")
+    """Which learnings meet the fill targets, against the baselines of the same run."""
+    learnings, base = t["learnings"], t["baselines"]
+    knn, spline = base["KNN-15"]["average"], base["spline"]["average"]
+    beat = [n for n, r in learnings.items() if r["fill"]["average"] <= 0.9 * knn]
+    half = [n for n, r in learnings.items() if r["fill"]["average"] <= 0.5 * spline]
+    best = min(learnings, key=lambda n: learnings[n]["fill"]["average"])
+    times = ", ".join(f"{n} {r['seconds']:.0f} s" for n, r in learnings.items())
     text = (
-        "**Where we differ.** We do not have TPAMI Table 1's numbers, so only its claim is "
-        f"checked. A noise precision ends at the box for {which(at_box, learned, 'fit')} with "
-        "learned α"
-        + ("; there the SNR and length scales partly reflect the box" if at_box else "")
-        + f". MAP's mean-predictions leave the data after {listing(steps)} steps on the "
-        f"{listing(results)} (medians over the sequences). Sequences whose prediction stays on the "
-        "data, and large jumps of the latent trajectories, for the "
-        f"{listing(results)}: " + "; ".join(summary(method) for method in methods) + ". So in "
-        f"our runs the box matters {than(box_effect, balance_effect)} the balance factor "
-        "(compare balanced learning in its two boxes with MAP and balanced learning in the "
-        "same box)."
+        f"**Where we stand.** The best fill is {best}'s "
+        f"({learnings[best]['fill']['average']:.2f} against KNN-15's {knn:.2f} and the "
+        f"spline's {spline:.2f}). At least 10% below KNN-15: {which(beat, learnings, 'learning')}; "
+        f"at most half the spline's: {which(half, learnings, 'learning')}. Fit times: {times}."
     )
     return [text, ""]
 

@@ -1,42 +1,26 @@
-"""TPAMI 2008 §4: MAP learning against the balanced GPDM and fixed dynamics hyperparameters.
+"""TPAMI Tables 1 and 2: every learning of the three-walker model, its kernels and its fills.
 
-Data (``nips62``, 62 channels): the walk CMU 07_01 at 60 Hz (158 frames), and five walks of
-subject 07 (07_01, 07_02, 07_09, 07_10, 07_11) as several sequences sharing one latent space,
-at 30 Hz (``--rate-divisor 4``: 79+83+77+76+79 = 394 frames; at 60 Hz they are 785 frames,
-whose N³ cost does not fit the time budget). TPAMI learned from 50-D poses of its own walks;
-we keep the paper's 62-channel encoding.
+Training (TPAMI §5 without its fourth walker, CMU 10_04, which no public copy has): CMU 35_02
+frames 55-338, 12_01 frames 22-328 and 16_15 frames 62-342 (1-based, inclusive), each
+subsampled ×4 (30 Hz), ``wang50`` encoding (50 channels), three sequences of one 3-D latent
+space, first-order linear+RBF dynamics, learned by every learning of `gpdm.settings.LEARNINGS`
+with the constructor's defaults otherwise (the default learning is marked).
 
-Models: linear+RBF dynamics, 3-D latent space, PCA start, ``--max-iter`` L-BFGS iterations,
-learned four ways:
+- **Table 1**: the signal-to-noise ratio and characteristic length scale of both kernels,
+  SNR(α) = sqrt((α1 + α3) α4), CLS(α) = α2^(-1/2), SNR(β) = sqrt(β1 β3), CLS(β) = β2^(-1/2).
+- **Table 2**: frames 1-200 of each test trial subsampled ×4 (50 frames); in each of 12
+  windows frames k..k+30 (1-based, k = 5..16) are missing and filled by
+  ``model.fill_missing`` (the trial is a new sequence: its latents are inferred with the
+  model held). Error: the RMS over the missing frames of each frame's Euclidean error over
+  the 50 channels, averaged over the 12 windows. Baselines in the same run: a cubic spline
+  per channel, and k-NN-15 (the 15 training stretches whose 3 frames before and after best
+  match the window's, averaged). Test trials here: 35_03, 12_02 (subjects seen in training),
+  07_01, 07_02 (new subjects); TPAMI's other four (16_21, 12_03, 08_01, 08_02) come from
+  `gpdm.datasets.cmu` where a network is available and are skipped with a note otherwise.
 
-- ``MAP``: the paper's MAP learning, hyperparameters in the reference's box [1e-6, 1e6];
-- ``balanced 1e4``: TPAMI's balanced GPDM (``balance="auto"``: the dynamics term weighted by
-  D/d) in the box [1e-6, 1e4] that the benchmarks and the other experiments use;
-- ``balanced 1e6``: the same in the reference's box, to separate balancing from the box;
-- ``fixed alpha``: α held at TPAMI's (0.009, 0.2, 0.001, 1e6), the rest MAP in [1e-6, 1e6].
+Writes ``docs/results/tpami.json`` and ``tpami.png`` (the latent trajectories of each learning).
 
-Measured, per model:
-
-- as TPAMI Table 1, the signal-to-noise ratio and characteristic length scale of the
-  dynamics kernel (SNR = sqrt(α1 α4), CLS = 1/sqrt(α2)) and of the map kernel
-  (sqrt(β1 β3), 1/sqrt(β2); β1 is fixed at 1 and the output scales live in W, so the
-  map's SNR is the same for every channel), by ``gpdm.report.snr_and_length_scales``;
-  which learned hyperparameters ended at the box's limits;
-- the smoothness of each latent trajectory (``common.smoothness``);
-- the mean-prediction (``model.simulate``) of 4 s from each sequence's last latent point, over
-  its second half: its spread over the spread of the training latents (about 1 on a cycle of
-  the data's size, near 0 when it collapses to a point), the median distance of its points to
-  the nearest training latent over that spread, and its mean step over the mean training step
-  (near 0 when it stalls); and over the whole prediction, the steps before it first goes
-  farther than one training spread from every training latent (the horizon if it never does).
-  The table gives the median over the sequences.
-
-Writes ``tpami.png`` (latent trajectories, one panel per data set and learning method, each
-sequence in its own colour, the mean-prediction from 07_01's end dashed) and ``tpami.json``.
-TPAMI Table 1's numbers are not reproduced here (we do not have them to compare digit for
-digit); the check is qualitative (see the printed summary).
-
-    python experiments/tpami.py [--max-iter 500] [--rate-divisor 4]
+    python experiments/tpami.py [--quick]
 """
 
 from __future__ import annotations
@@ -46,224 +30,162 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import math
 import time
+import warnings
 
 import common
 import numpy as np
 from matplotlib.figure import Figure
 
-from gpdm.kernels import DynamicsKernel
-from gpdm.report import BETA_NAMES, snr_and_length_scales
+import gpdm
+from gpdm.init import interpolate_in_time
+from gpdm.settings import DEFAULT_LEARNING, LEARNINGS
 
-TRIALS = ("07_01", "07_02", "07_09", "07_10", "07_11")
-#: name: (the ``common.LEARNING`` setting, the box if not that setting's)
-METHODS = {
-    "MAP": ("MAP", None),
-    "balanced 1e4": ("balanced", None),
-    "balanced 1e6": ("balanced", (1e-6, 1e6)),
-    "fixed alpha": ("fixed alpha", None),
-}
-HORIZON_S = 4.0  # seconds of mean-prediction (about four gait cycles)
-COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")
+#: training trials and their frames (1-based, inclusive)
+TRAIN = {"35_02": (55, 338), "12_01": (22, 328), "16_15": (62, 342)}
+TEST_HERE = ("35_03", "12_02", "07_01", "07_02")
+TEST_ELSEWHERE = ("16_21", "12_03", "08_01", "08_02")
+GAP, CONTEXT, K = 31, 3, 15
+WINDOWS = range(5, 17)  # k: frames k..k+30 (1-based) missing
 
 
-def prediction_quality(model, fps: float) -> tuple[list[dict], np.ndarray]:
-    """Mean-prediction measures from each sequence's end, and the prediction from the first."""
-    X_all = np.concatenate(model.X_)
-    scale = common.spread(X_all)
-    train_step = np.mean(
-        np.concatenate([np.linalg.norm(np.diff(X, axis=0), axis=1) for X in model.X_])
-    )
-    n = round(HORIZON_S * fps)
-    out, first = [], None
-    for X in model.X_:
-        pred = model.simulate(X[-1], n)
-        first = pred if first is None else first
-        tail = pred[n // 2 :]
-        nearest = common.nearest_distances(pred, X_all) / scale
-        away = np.flatnonzero(nearest > 1.0)
-        out.append(
-            {
-                "spread_ratio": common.spread(tail) / scale,
-                "distance_to_data": float(np.median(nearest[n // 2 :])),
-                "steps_on_data": int(away[0]) if away.size else n,
-                "step_ratio": float(np.mean(np.linalg.norm(np.diff(tail, axis=0), axis=1)))
-                / train_step,
-            }
-        )
-    return out, first
+def motion(trial: str, download: bool = False) -> gpdm.mocap.Motion:
+    return gpdm.datasets.cmu(trial, data_dir=common.CMU, download=download, progress=False)
 
 
-def at_bounds(model, bounds, names) -> list[str]:
-    """The learned α and β (β1 and fixed α excluded) within 1% of the box's limits."""
-    low, high = bounds
-    values = list(zip(names, model.alpha_)) if not model.fix_dynamics else []
-    values += list(zip(("beta2", "beta3"), model.beta_[1:]))
-    return [n for n, v in values if v <= low * 1.01 or v >= high / 1.01]
+def training_data(encoder: gpdm.mocap.PoseEncoder) -> list[np.ndarray]:
+    """The three training walks at 30 Hz, encoded (the encoder is fitted on them)."""
+    return encoder.fit_transform([motion(t)[a - 1 : b].subsample(4) for t, (a, b) in TRAIN.items()])
 
 
-def learn(Ys, fps, name, max_iter):
-    learning, box = METHODS[name]
-    settings, bounds = common.LEARNING[learning][0], box or common.LEARNING[learning][1]
-    t = time.perf_counter()
-    model = common.fit(Ys, learning, max_iter, bounds=bounds, dynamics="linear+rbf")
-    seconds = time.perf_counter() - t
-    names = DynamicsKernel(model.dynamics, order=model.order, ard=model.ard).param_names
-    dyn_snr, dyn_cls = snr_and_length_scales(names, model.alpha_)
-    map_snr, map_cls = snr_and_length_scales(BETA_NAMES, model.beta_)
-    predictions, first = prediction_quality(model, fps)
-    smooth = [common.smoothness(X) for X in model.X_]
-    numbers = {
-        "settings": settings,
-        "hyper_bounds": list(bounds),
-        "seconds": seconds,
-        "n_iter": int(model.n_iter_),
-        "objective": float(model.value_),
-        "alpha": model.alpha_.tolist(),
-        "beta": model.beta_.tolist(),
-        "dynamics_snr": dyn_snr,
-        "dynamics_cls": dyn_cls[0],
-        "map_snr": map_snr,
-        "map_cls": map_cls[0],
-        "at_bounds": at_bounds(model, bounds, [f"alpha{i + 1}" for i in range(len(names))]),
-        "smoothness": smooth,
-        "mean_prediction": predictions,
-        "summary": {
-            "step_over_spread": float(np.mean([s["step_over_spread"] for s in smooth])),
-            "large_jumps": int(sum(s["large_jumps"] for s in smooth)),
-            "max_over_median": float(max(s["max_over_median"] for s in smooth)),
-            **{k: float(np.median([p[k] for p in predictions])) for k in predictions[0]},
-            "stay_on_data": sum(p["steps_on_data"] == round(HORIZON_S * fps) for p in predictions),
-        },
+def test_data(encoder: gpdm.mocap.PoseEncoder) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Frames 1-200 at 30 Hz of each test trial that can be had, and why the others cannot."""
+    tests, missing = {}, {}
+    for trial in TEST_HERE + TEST_ELSEWHERE:
+        try:
+            tests[trial] = encoder.transform(motion(trial, trial in TEST_ELSEWHERE)[0:200:4])
+        except (OSError, gpdm.InputError) as exc:
+            missing[trial] = " ".join(str(exc).split())[:160]
+    return tests, missing
+
+
+def knn_fill(train: list[np.ndarray], Y: np.ndarray, mask: np.ndarray, k: int = K) -> np.ndarray:
+    """k-NN in motion space: the mean of the ``k`` training stretches of the gap's length whose
+    `CONTEXT` frames before and after match the gap's (least squares over those frames)."""
+    a = int(np.flatnonzero(mask)[0])
+    b = a + int(mask.sum())
+    context = np.vstack([Y[a - CONTEXT : a], Y[b : b + CONTEXT]])
+    scored = []
+    for S in train:
+        for s in range(CONTEXT, len(S) - (b - a) - CONTEXT + 1):
+            around = np.vstack([S[s - CONTEXT : s], S[s + b - a : s + b - a + CONTEXT]])
+            scored.append((float(np.sum((around - context) ** 2)), s, S))
+    scored.sort(key=lambda c: c[0])
+    out = Y.copy()
+    out[a:b] = np.mean([S[s : s + b - a] for _, s, S in scored[:k]], axis=0)
+    return out
+
+
+def window_mask(n: int, k: int) -> np.ndarray:
+    mask = np.zeros(n, bool)
+    mask[k - 1 : k - 1 + GAP] = True
+    return mask
+
+
+def fill_errors(fill, tests: dict[str, np.ndarray]) -> dict[str, float]:
+    """Table 2's error of ``fill(Y, mask)`` per test trial, and their average."""
+    out = {}
+    for trial, Y in tests.items():
+        errors = []
+        for k in WINDOWS:
+            mask = window_mask(len(Y), k)
+            errors.append(common.rms(common.frame_errors(fill(Y, mask)[mask], Y[mask])))
+        out[trial] = float(np.mean(errors))
+    out["average"] = float(np.mean([out[t] for t in tests]))
+    return out
+
+
+def kernel_table(model: gpdm.GPDM) -> dict[str, float]:
+    """Table 1's SNR and CLS of both kernels (module docstring)."""
+    a, b = model.alpha_, model.beta_
+    return {
+        "snr_alpha": math.sqrt((a[0] + a[2]) * a[3]),
+        "cls_alpha": 1 / math.sqrt(a[1]),
+        "snr_beta": math.sqrt(b[0] * b[2]),
+        "cls_beta": 1 / math.sqrt(b[1]),
     }
-    return model, first, numbers
 
 
-def draw(ax, model, prediction, trials, title):
-    for X, trial, colour in zip(model.X_, trials, COLOURS, strict=False):
-        ax.plot(*X.T, color=colour, lw=1.6, label=trial)
-        ax.scatter(*X[0], color=colour, s=12)
-    # the view is the training latents' box; a diverging prediction is cut where it leaves
-    X_all = np.concatenate(model.X_)
-    margin = 0.3 * np.ptp(X_all, axis=0)
-    low, high = X_all.min(0) - margin, X_all.max(0) + margin
-    inside = np.all((prediction >= low) & (prediction <= high), axis=1)
-    shown = np.where(inside[:, None], prediction, np.nan)
-    ax.plot(*shown.T, color="red", lw=0.9, ls="--", label="mean-prediction")
-    ax.set_xlim(low[0], high[0])
-    ax.set_ylim(low[1], high[1])
-    ax.set_zlim(low[2], high[2])
-    for name, axis in zip("xyz", range(3), strict=True):
-        getattr(ax, f"set_{name}label")(f"$x_{axis + 1}$", labelpad=-4)
-        ax.tick_params(labelsize=6, pad=0)
-    ax.set_title(title, fontsize=9)
+def learn(train: list[np.ndarray], learning: str, max_iter: int | None) -> tuple[gpdm.GPDM, float]:
+    settings = {"learning": learning} | ({} if max_iter is None else {"max_iter": max_iter})
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", gpdm.JitterWarning)
+        model = gpdm.GPDM(latent_dim=3, dynamics="linear+rbf", **settings).fit(train)
+    return model, time.perf_counter() - start
 
 
-def table(results) -> str:
-    """The Markdown table of every data set and learning method (printed and on the page)."""
-    lines = [
-        "| data | learning | dynamics SNR | dynamics CLS | map SNR | map CLS | step / spread "
-        "| large jumps | prediction spread | prediction to data | prediction step "
-        "| steps on data | stays on data | seconds | at the box |",
-        "|---" * 15 + "|",
-    ]
-    for data, r in results.items():
-        for method, n in r["methods"].items():
-            s = n["summary"]
-            cells = (
-                data,
-                method,
-                f"{n['dynamics_snr']:.3g}",
-                f"{n['dynamics_cls']:.3g}",
-                f"{n['map_snr']:.3g}",
-                f"{n['map_cls']:.3g}",
-                f"{s['step_over_spread']:.3f}",
-                f"{s['large_jumps']}",
-                f"{s['spread_ratio']:.3g}",
-                f"{s['distance_to_data']:.3g}",
-                f"{s['step_ratio']:.3g}",
-                f"{s['steps_on_data']:.0f}",
-                f"{s['stay_on_data']}/{len(n['mean_prediction'])}",
-                f"{n['seconds']:.0f}",
-                ", ".join(n["at_bounds"]) or "-",
-            )
-            lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+def at_box(model: gpdm.GPDM) -> list[str]:
+    low, high = model.state_.settings.hyper_bounds
+    named = [(f"alpha{i + 1}", v) for i, v in enumerate(model.alpha_)]
+    named += [(f"beta{i + 1}", v) for i, v in enumerate(model.beta_)]
+    return [n for n, v in named if v <= low * 1.001 or v >= high / 1.001]
 
 
-def main(argv=None):
+def figure(models: dict[str, gpdm.GPDM]) -> Figure:
+    fig = Figure(figsize=(3.2 * len(models), 3.4), dpi=100)
+    for i, (name, model) in enumerate(models.items(), start=1):
+        ax = fig.add_subplot(1, len(models), i, projection="3d")
+        gpdm.plots.latent_trajectories(model.X_, ax=ax)
+        ax.set_title(name, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-iter", type=int, default=500)
-    parser.add_argument(
-        "--rate-divisor", type=int, default=4, help="of the five walks (120 Hz / this)"
-    )
-    args = parser.parse_args(argv)
-    t0 = time.perf_counter()
-    data = {
-        "walk": (("07_01",), 2),
-        "walks": (TRIALS, args.rate_divisor),
-    }
-    results = {}
-    fig = Figure(figsize=(16, 8.5))
-    for row, (label, (trials, divisor)) in enumerate(data.items()):
-        Ys = [common.load_trial(t, divisor)[2] for t in trials]
-        fps = 120.0 / divisor
-        results[label] = {
-            "trials": list(trials),
-            "fps": fps,
-            "frames": [len(Y) for Y in Ys],
-            "methods": {},
-        }
-        for col, method in enumerate(METHODS):
-            model, prediction, numbers = learn(Ys, fps, method, args.max_iter)
-            results[label]["methods"][method] = numbers
-            ax = fig.add_subplot(2, len(METHODS), row * len(METHODS) + col + 1, projection="3d")
-            what = trials[0] if len(trials) == 1 else f"{len(trials)} walks"
-            draw(
-                ax,
-                model,
-                prediction,
-                trials,
-                f"{method}: {what}, {fps:.0f} Hz, {sum(len(Y) for Y in Ys)} frames\n"
-                f"dynamics SNR {numbers['dynamics_snr']:.3g}, CLS {numbers['dynamics_cls']:.3g}\n"
-                f"map SNR {numbers['map_snr']:.3g}, CLS {numbers['map_cls']:.3g}",
-            )
-            print(f"{label} {method}: done at {time.perf_counter() - t0:.0f} s", flush=True)
-    fig.axes[0].legend(loc="upper left", fontsize=7)
-    fig.axes[len(METHODS)].legend(loc="upper left", fontsize=7)
-    fig.suptitle(
-        "Linear+RBF GPDM latent spaces learned by MAP, balanced GPDM (box 1e4, 1e6) and fixed α "
-        "(TPAMI §4); red dashed: 4 s mean-prediction from 07_01's last point"
-    )
-    common.save_figure(fig, "tpami")
-
-    print(
-        "\nTPAMI Table 1 quantities (dyn: dynamics kernel, map: reconstruction kernel); "
-        "step/spr: mean latent step over spread (mean over sequences); jumps: steps > 3x the "
-        "median (all sequences); pred: 4 s mean-prediction from each sequence's end, second "
-        "half, median over sequences: spread / training spread, median distance to the "
-        "training latents / training spread, mean step / training step; on data: steps before "
-        "it first goes farther than one training spread from the training latents; stay: "
-        "sequences whose prediction never does"
-    )
-    print(table(results))
-    seconds = time.perf_counter() - t0
-    print(f"\n{seconds:.0f} s")
-    common.save_numbers(
-        "tpami",
-        {
-            "max_iter": args.max_iter,
-            "horizon_s": HORIZON_S,
-            "fixed_alpha": list(common.TPAMI_ALPHA),
-            "results": results,
-            "tpami_claim": "MAP learning of a GPDM from few high-dimensional sequences gives "
-            "latent trajectories that are not smooth and dynamics that are poorly determined "
-            "(the reconstruction term, D/d times larger, dominates); fixing alpha at a high "
-            "dynamics SNR, or balancing the two terms, gives smoother latent trajectories and "
-            "more useful dynamics. TPAMI Table 1's numbers are not reproduced here.",
-            "seconds": seconds,
+    parser.add_argument("--quick", action="store_true", help="20 iterations, writes nothing")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    encoder = gpdm.mocap.PoseEncoder(preset="wang50")
+    train = training_data(encoder)
+    tests, unavailable = test_data(encoder)
+    numbers = {
+        "train": {t: len(Y) for t, Y in zip(TRAIN, train)},
+        "test": list(tests),
+        "unavailable": unavailable,
+        "default": DEFAULT_LEARNING,
+        "baselines": {
+            "KNN-15": fill_errors(lambda Y, m: knn_fill(train, Y, m), tests),
+            "spline": fill_errors(interpolate_in_time, tests),
         },
-    )
+        "learnings": {},
+    }
+    models = {}
+    for learning in LEARNINGS:
+        model, seconds = learn(train, learning, 20 if args.quick else None)
+        t = time.perf_counter()
+        fills = fill_errors(lambda Y, m, model=model: model.fill_missing(Y, m), tests)
+        numbers["learnings"][learning] = {
+            **kernel_table(model),
+            "fill": fills,
+            "seconds": seconds,
+            "fill_seconds": time.perf_counter() - t,
+            "n_iter": model.n_iter_,
+            "converged": bool(model.converged_),
+            "at_box": at_box(model),
+        }
+        models[learning] = model
+        print(f"{learning}: {seconds:.0f} s, fill average {fills['average']:.2f}", flush=True)
+    numbers["seconds"] = time.perf_counter() - start
+    for name, base in numbers["baselines"].items():
+        print(f"{name}: fill average {base['average']:.2f}")
+    if unavailable:
+        print("not available:", ", ".join(unavailable))
+    if not args.quick:
+        common.save_figure(figure(models), "tpami")
+        common.save_numbers("tpami", numbers)
 
 
 if __name__ == "__main__":

@@ -151,3 +151,24 @@ def test_random_init_is_seeded():
     c = gpdm.GPDM(init="random").fit(Y, seed=4, max_iter=5)
     np.testing.assert_array_equal(a.X_[0], b.X_[0])
     assert not np.array_equal(a.X_[0], c.X_[0])
+
+
+@pytest.mark.parametrize("learning", ["balanced", "fixed"])
+def test_units_do_not_matter(learning):
+    """Every learning but "map" works on the data over one scale: Y·s gives the same model."""
+    Y = 20 * loop_sequence(30, 6)
+    models = {
+        s: gpdm.GPDM(latent_dim=2, learning=learning).fit(Y * s, max_iter=40)
+        for s in (1e-6, 1.0, 1e6)
+    }
+    one = models[1.0]
+    for s, m in models.items():
+        np.testing.assert_allclose(m.X_[0], one.X_[0], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(m.alpha_, one.alpha_, rtol=1e-6)
+        np.testing.assert_allclose(m.beta_, one.beta_, rtol=1e-6)
+        np.testing.assert_allclose(m.w_ * s, one.w_, rtol=1e-6)
+        np.testing.assert_allclose(
+            m.reconstruct(m.X_[0])[0], s * one.reconstruct(one.X_[0])[0], rtol=1e-6, atol=1e-9 * s
+        )
+        assert m.value_ == pytest.approx(m.neg_log_posterior(), rel=1e-12)
+    assert models[1e6].state_.scale == pytest.approx(1e6 * one.state_.scale)

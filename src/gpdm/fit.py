@@ -298,6 +298,7 @@ def learn(
             "their scale w_k grows without bound. Drop them or set w_prior_variance"
         )
     X0 = initial_latents(settings, Y_all, lengths, masks, X_init)
+    scale = data_scale(Y_all[observed]) if resolved.standardize else 1.0
     alpha0, beta0, w0 = resolved.alpha0, resolved.beta0, np.ones(D)
     free_alpha, free_beta, w_update = resolved.free_alpha, resolved.free_beta, settings.w_update
     longest = max((b - a for m in masks or [] for a, b in gaps(m)), default=0)
@@ -307,13 +308,33 @@ def learn(
         first = _first_stage(settings, Ys, masks, X_init, progress, callback)
         if first is not None:
             X0 = _upsample_latents(first.X, lengths)
-            alpha0, beta0, w0 = first.alpha, first.beta, first.w
+            alpha0, beta0, w0 = first.alpha, first.beta, first.w * scale
             free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
+    em = None
+    if resolved.method == "two_stage" and free_alpha:
+        from .two_stage import estimate_hyperparameters  # blackjax: loaded on first use
+
+        em = estimate_hyperparameters(
+            Y_all[s.observed_index()] / scale,
+            X0,
+            alpha0,
+            beta0,
+            w0,
+            s,
+            free_alpha=True,
+            free_beta=free_beta,
+            hyper_bounds=settings.hyper_bounds,
+            n_samples=settings.two_stage_samples,
+            n_outer=settings.two_stage_iterations,
+            seed=settings.seed,
+        )
+        X0, alpha0, beta0, w0 = em.X_mode, em.alpha, em.beta, em.w
+        free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
 
     bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
     try:
         result = fit_map(
-            Y_all[s.observed_index()],
+            Y_all[s.observed_index()] / scale,
             X0,
             alpha0,
             beta0,
@@ -340,18 +361,46 @@ def learn(
             JitterWarning,
             stacklevel=4,
         )
+    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
+    converged, message = result.converged, result.message
+    if em is not None:  # the hyperparameters' stage decides too
+        converged = converged and em.converged
+        message = f"EM stage: {em.message} ({em.n_outer} iterations); X stage: {message}"
     info = FitInfo(
-        value=result.value,
-        history=frozen(result.history),
+        value=result.value + shift,
+        history=frozen(np.asarray(result.history) + shift),
         n_iter=result.n_iter,
         n_eval=result.n_eval,
-        converged=result.converged,
-        message=result.message,
+        converged=converged,
+        message=message,
     )
     Xs = np.split(result.X, np.cumsum(lengths)[:-1])
+    w = result.w / scale
     return FittedState.build(
-        settings, Yc, Xs, result.alpha, result.beta, result.w, mean, masks, info
+        settings, Yc, Xs, result.alpha, result.beta, w, mean, masks, info, scale
     )
+
+
+def data_scale(Y_obs: np.ndarray) -> float:
+    """σ = sqrt(mean channel variance) of centred observed poses ``Y_obs (N, D)``.
+
+    Learning on ``Y / σ`` makes a fit independent of the data's units: every quantity the
+    optimiser sees (``Y W``, the kernels, the start ``w = 1``, the W prior) is then the same
+    for ``Y`` and ``s·Y``, and the learned ``w`` of ``Y`` is ``w_σ / σ``.
+    """
+    scale = float(np.sqrt(np.mean(np.var(Y_obs, axis=0))))
+    if not scale > 0:
+        raise InputError("Y: every channel is constant; there is nothing to learn")
+    return scale
+
+
+def units_shift(n_obs: int, D: int, scale: float, kappa2: float | None) -> float:
+    """``L(data) - L(data / scale)`` at corresponding parameters (``w = w_σ / scale``).
+
+    The map term's ``-N Σ ln w_k`` grows by ``N D ln σ``; the W prior's normalising constant,
+    with κ² in units of σ⁻², falls by ``D ln σ``; every other term is unchanged.
+    """
+    return (n_obs - (0 if kappa2 is None else 1)) * D * math.log(scale)
 
 
 def centre(Ys: list[np.ndarray], masks, mean: np.ndarray) -> list[np.ndarray]:

@@ -12,6 +12,9 @@ Learning methods (``learning``; TPAMI §4, ``../shared/paper/tpami-notes.md``):
                (default ``"auto"`` = D/d)
 ``"fixed"``    TPAMI's fixed α: the dynamics hyperparameters held at ``fix_dynamics``
                (default `gpdm.kernels.TPAMI_ALPHA` for first-order linear+RBF dynamics)
+``"two_stage"`` TPAMI's two-stage MAP: first α, β and W with X integrated out by Monte
+               Carlo EM (`gpdm.two_stage`; ``two_stage_samples`` HMC samples of X per
+               E-step, ``two_stage_iterations`` outer iterations), then X by MAP with them held
 =============  ===============================================================================
 
 ``learning=None`` (the default) picks the learning that the other options imply:
@@ -39,10 +42,12 @@ from .validate import (
     resolve_balance,
 )
 
-LEARNINGS = ("map", "balanced", "fixed")
+LEARNINGS = ("map", "balanced", "fixed", "two_stage")
 DEFAULT_LEARNING = "map"
 W_UPDATES = ("gradient", "closed_form")
 INITS = ("pca", "random")
+#: TPAMI's R (HMC samples of X per E-step) and I (outer EM iterations) for ``"two_stage"``
+TWO_STAGE_SAMPLES, TWO_STAGE_ITERATIONS = 50, 10
 
 
 def _optional_tuple(value):
@@ -82,6 +87,8 @@ class Settings:
     ftol: float = 1e-10
     gtol: float = 1e-6
     two_stage_gaps: bool | str = "auto"
+    two_stage_samples: int = TWO_STAGE_SAMPLES
+    two_stage_iterations: int = TWO_STAGE_ITERATIONS
 
     def __post_init__(self) -> None:
         for name in ("fix_dynamics", "alpha_init", "beta_init", "hyper_bounds"):
@@ -111,6 +118,8 @@ class Settings:
         check_count(self.max_iter, "max_iter")
         positive_float(self.ftol, "ftol")
         positive_float(self.gtol, "gtol")
+        check_count(self.two_stage_samples, "two_stage_samples", least=2)
+        check_count(self.two_stage_iterations, "two_stage_iterations")
         if self.two_stage_gaps not in (True, False, "auto"):
             raise InputError(
                 f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
@@ -140,15 +149,25 @@ class Settings:
             method = "fixed" if given_fixed else "balanced" if given_balance else DEFAULT_LEARNING
         check_choice(method, LEARNINGS, "learning")
         kernel = self.kernel
-        if kernel is None and method == "fixed":
+        if kernel is None and method in ("fixed", "two_stage"):
             raise InputError(
-                "learning='fixed': a model without dynamics (dynamics=None, the GPLVM) has no "
-                "dynamics hyperparameters to hold; use learning='map' or give dynamics"
+                f"learning={method!r}: a model without dynamics (dynamics=None, the GPLVM) has "
+                "no dynamics hyperparameters to hold or estimate; use learning='map' or give "
+                "dynamics"
             )
         if given_balance and method != "balanced":
             raise InputError(
                 f"balance={self.balance!r} belongs to learning='balanced', not {method!r}; "
                 "drop balance or set learning='balanced'"
+            )
+        em_options = (self.two_stage_samples, self.two_stage_iterations) != (
+            TWO_STAGE_SAMPLES,
+            TWO_STAGE_ITERATIONS,
+        )
+        if em_options and method != "two_stage":
+            raise InputError(
+                f"two_stage_samples and two_stage_iterations belong to learning='two_stage', "
+                f"not {method!r}; leave them at their defaults or set learning='two_stage'"
             )
         if given_fixed and method != "fixed":
             raise InputError(
@@ -207,6 +226,7 @@ class Settings:
             beta0=beta,
             free_alpha=kernel is not None and held is None,
             free_beta=(not self.fix_beta1, True, True),
+            standardize=method != "map",
         )
 
     # ------------------------------------------------------------- changes and files
@@ -243,7 +263,9 @@ class Resolved:
     Attributes:
         method: the learning method; balance: the factor ``b`` on the dynamics term;
         alpha0, beta0: initial (or held) hyperparameters, paper order;
-        free_alpha: α is learned; free_beta: which of (β1, β2, β3) are learned.
+        free_alpha: α is learned; free_beta: which of (β1, β2, β3) are learned;
+        standardize: learn on the data divided by one scale (`gpdm.fit.learn`): every
+            learning but ``"map"``, which is the NIPS paper's objective in the data's units.
     """
 
     method: str
@@ -252,6 +274,7 @@ class Resolved:
     beta0: np.ndarray
     free_alpha: bool
     free_beta: tuple[bool, bool, bool]
+    standardize: bool
 
 
 def _is_one(value) -> bool:

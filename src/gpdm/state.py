@@ -27,6 +27,15 @@ def frozen(a, dtype=np.float64) -> np.ndarray:
     return out
 
 
+def w_prior_in_data_units(kappa2: float | None, scale: float) -> float | None:
+    """κ² of the W prior for data in their units, given κ² for the data divided by ``scale``.
+
+    ``w`` of the data ``Y`` is ``w_s / scale`` for the ``w_s`` of ``Y / scale``, so the same
+    prior on ``w_s`` has variance ``κ² / scale²`` on ``w``.
+    """
+    return None if kappa2 is None else kappa2 / scale**2
+
+
 @dataclass(frozen=True, eq=False)
 class FitInfo:
     """How the state was reached.
@@ -58,6 +67,9 @@ class FittedState:
         alpha, beta, w: hyperparameters (paper order) and channel scales, read-only.
         mean: the centring vector ``(D,)``, read-only.
         missing: read-only missing-frame masks ``(T_i,)``, or None.
+        scale: the data scale σ the fit worked in (`gpdm.fit.learn`; 1 when it did not
+            standardise); the W prior's κ² is ``w_prior_variance`` in units of σ⁻², so the
+            state's objective is the fitted one in data units.
         structure: the objective's static structure (layout, kernel, balance, observed frames).
         fit: a `FitInfo`.
         predictor: the training kernels factorised once.
@@ -71,6 +83,7 @@ class FittedState:
     w: np.ndarray
     mean: np.ndarray
     missing: tuple[np.ndarray, ...] | None
+    scale: float
     structure: Structure
     fit: FitInfo
     predictor: Predictor
@@ -88,11 +101,13 @@ class FittedState:
         mean,
         missing: Sequence[np.ndarray] | None,
         fit: FitInfo | None = None,
+        scale: float = 1.0,
     ) -> FittedState:
         """Freeze checked values into a state and factorise its kernels.
 
         ``Y`` are centred poses per sequence (missing frames' values are not used); with
         ``fit=None`` the objective is evaluated here (raising for values that do not fit).
+        ``scale`` is the attribute of that name.
         """
         Y = tuple(frozen(a) for a in Y)
         X = tuple(frozen(a) for a in X)
@@ -105,7 +120,7 @@ class FittedState:
             velocity=settings.velocity,
             dt=settings.dt,
             balance=resolved.balance,
-            w_prior_variance=settings.w_prior_variance,
+            w_prior_variance=w_prior_in_data_units(settings.w_prior_variance, scale),
             masks=masks,
         )
         alpha = frozen(np.ones(0) if s.kernel is None else alpha)
@@ -114,7 +129,7 @@ class FittedState:
             fit = FitInfo(evaluate(Y, X, alpha, beta, w, s)[0], frozen(np.zeros(0)))
         Y_obs = np.concatenate(Y)[s.observed_index()]
         predictor = build_predictor(np.concatenate(X), Y_obs, alpha, beta, w, mean, s)
-        return cls(settings, Y, X, alpha, beta, w, mean, masks, s, fit, predictor)
+        return cls(settings, Y, X, alpha, beta, w, mean, masks, float(scale), s, fit, predictor)
 
     @property
     def latent_dim(self) -> int:

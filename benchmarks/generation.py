@@ -1,0 +1,154 @@
+"""Does a learned walk walk? Mean-prediction of every walk in ../shared under every learning.
+
+For each walk (one CMU trial as one sequence at 60 Hz, ``nips62``, the default model:
+first-order linear+RBF dynamics, d = 3) and each learning (constructor defaults otherwise),
+fit, mean-predict 1000 steps from the last training latent point (`GPDM.simulate`), map them
+to poses (`GPDM.reconstruct`) and, over the last 500 poses:
+
+- ``near``: the median over those poses of the distance to the nearest training pose, over the
+  median training frame-to-frame distance (good: <= 2; large: it left the data);
+- ``motion``: the mean generated frame-to-frame distance over the mean training one (good:
+  0.75-1.33; about 0: it froze; large: it races).
+
+Distances are Euclidean over all channels, in data units. Each row also says whether the fit
+converged, whether a learned hyperparameter ended at the box, its seconds and iterations.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/generation.py [--walks 07_01,35_01]
+        [--learnings map,balanced,fixed,default] [--max-iter N]
+
+Baselines of the same measure, on the training motion itself: ``repeat`` (the last pose held:
+motion 0) and ``loop`` (the training frames replayed from the start: near 0, motion 1 but
+for the jump back).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import gpdm
+from gpdm.settings import LEARNINGS
+
+CMU = Path(
+    os.environ.get("GPDM_CMU_DIR", Path(__file__).resolve().parents[2] / "shared/data/cmu-mocap")
+)
+#: every walk of ../shared (the CMU index's "walk" trials of subjects 07, 12, 16 and 35)
+WALKS = (
+    *("07_01", "07_02", "07_05", "07_09", "07_10", "07_11", "12_01", "12_02", "16_15"),
+    *(f"35_{i:02d}" for i in range(1, 17)),
+)
+N_STEPS, TAIL = 1000, 500
+
+
+def load_walk(trial: str) -> np.ndarray:
+    """CMU ``trial`` at 60 Hz, encoded as ``nips62``: ``Y (T, 62)``."""
+    subject = trial.split("_")[0]
+    motion = gpdm.mocap.load_amc(CMU / subject / f"{subject}.asf", CMU / subject / f"{trial}.amc")
+    return gpdm.mocap.PoseEncoder(preset="nips62").fit_transform(motion.subsample(2))
+
+
+def steps(P: np.ndarray) -> np.ndarray:
+    """Frame-to-frame distances of poses ``P (T, D)``."""
+    return np.linalg.norm(np.diff(P, axis=0), axis=1)
+
+
+def measure(generated: np.ndarray, Y: np.ndarray) -> dict[str, float]:
+    """``near`` and ``motion`` (module docstring) of ``generated (n, D)`` against ``Y (T, D)``."""
+    nearest = np.sqrt(
+        np.maximum(
+            np.sum(generated**2, 1)[:, None] - 2 * generated @ Y.T + np.sum(Y**2, 1)[None], 0.0
+        )
+    ).min(axis=1)
+    return {
+        "near": float(np.median(nearest) / np.median(steps(Y))),
+        "motion": float(np.mean(steps(generated)) / np.mean(steps(Y))),
+    }
+
+
+def good(m: dict[str, float]) -> bool:
+    return m["near"] <= 2 and 0.75 <= m["motion"] <= 1.33
+
+
+def at_box(model: gpdm.GPDM) -> list[str]:
+    """Names of the learned hyperparameters that ended within 0.1% of the box."""
+    settings = model.state_.settings
+    low, high = settings.hyper_bounds
+    held = settings.method == "fixed"
+    names = [*([] if held else [f"a{i + 1}" for i in range(model.alpha_.size)]), "b2", "b3"]
+    values = [*([] if held else model.alpha_), *model.beta_[1:]]
+    return [n for n, v in zip(names, values) if v <= low * 1.001 or v >= high / 1.001]
+
+
+def generate(model: gpdm.GPDM) -> np.ndarray:
+    """The last `TAIL` poses of an `N_STEPS` mean-prediction from the last training point."""
+    X = model.simulate(model.X_[0][-1], N_STEPS)
+    return model.reconstruct(X[-TAIL:])[0]
+
+
+def run(trial: str, learning: str, max_iter: int | None) -> dict:
+    Y = load_walk(trial)
+    settings = {} if learning == "default" else {"learning": learning}
+    if max_iter is not None:
+        settings["max_iter"] = max_iter
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", gpdm.JitterWarning)
+        model = gpdm.GPDM(**settings).fit(Y)
+    seconds = time.perf_counter() - start
+    return {
+        **measure(generate(model), Y),
+        "converged": bool(model.converged_),
+        "at_box": at_box(model),
+        "seconds": seconds,
+        "n_iter": model.n_iter_,
+        "frames": len(Y),
+    }
+
+
+def baselines(trial: str) -> dict[str, dict[str, float]]:
+    Y = load_walk(trial)
+    loop = np.concatenate([Y] * (-(-N_STEPS // len(Y))))[N_STEPS - TAIL : N_STEPS]
+    return {"repeat": measure(np.repeat(Y[-1:], TAIL, axis=0), Y), "loop": measure(loop, Y)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--walks", default=",".join(WALKS))
+    parser.add_argument("--learnings", default=",".join((*LEARNINGS, "default")))
+    parser.add_argument("--max-iter", type=int, default=None, help="default: the setting's")
+    args = parser.parse_args()
+    learnings = args.learnings.split(",")
+    print("| walk | frames | " + " | ".join(learnings) + " | repeat | loop |")
+    print("|---|---|" + "---|" * (len(learnings) + 2))
+    totals = dict.fromkeys(learnings, 0)
+    walks = args.walks.split(",")
+    for trial in walks:
+        cells, frames = [], 0
+        for learning in learnings:
+            r = run(trial, learning, args.max_iter)
+            frames = r["frames"]
+            totals[learning] += good(r)
+            flags = ("" if r["converged"] else " nc") + (
+                f" box:{','.join(r['at_box'])}" if r["at_box"] else ""
+            )
+            cells.append(
+                f"{r['near']:.2f} / {r['motion']:.2f}{' ✓' if good(r) else ''} "
+                f"({r['seconds']:.0f} s, {r['n_iter']} it{flags})"
+            )
+        base = baselines(trial)
+        cells += [f"{b['near']:.2f} / {b['motion']:.2f}" for b in base.values()]
+        print(f"| {trial} | {frames} | " + " | ".join(cells) + " |", flush=True)
+    print()
+    print("cells: near / motion (✓ good: near <= 2, motion 0.75-1.33), fit seconds, iterations;")
+    print("nc = not converged (max_iter reached); box: hyperparameters at the box")
+    for learning, n in totals.items():
+        print(f"{learning}: good on {n} of {len(walks)} walks")
+
+
+if __name__ == "__main__":
+    main()
