@@ -252,7 +252,7 @@ def test_animate_pose_matrix_through_a_model(work, capsys):
             ["generate", "{w}/w.gpdm", "--steps", "5", "-o", "{w}/g.amc"],
             "Save this skeleton as BVH",
         ),
-        (["animate", "{w}/walk.bvh", "-o", "{w}/a.avi"], "ending in .gif or .mp4"),
+        (["animate", "{w}/walk.bvh", "-o", "{w}/a.avi"], "animation file type '.avi'"),
         (["demo", "--amc", "{w}/walk.amc"], "--amc and --asf go together"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),
     ],
@@ -376,7 +376,7 @@ def test_generate_start_choices_and_errors(work, capsys):
     )
     assert "needs --method hmc" in _one_line_error(status, err)
     status, _, err = _run(capsys, "generate", work / "w.gpdm", "--steps", "0", "-o", work / "x.bvh")
-    assert "--steps: expected a positive number" in _one_line_error(status, err)
+    assert "--steps: expected an integer >= 1, got '0'" in _one_line_error(status, err)
     assert not (work / "x.bvh").exists()
 
 

@@ -126,8 +126,16 @@ def test_several_sequences_and_gplvm():
 def test_balanced_fit_uses_d_over_D():
     Y = loop_sequence(25, 9)
     model = gpdm.GPDM(balance="auto").fit(Y, max_iter=40)
+    # balanced learning works on Y over a scale σ: its W prior's κ² is 1e6 in units of σ⁻²
+    kappa2 = 1e6 / model.state_.scale**2
     expected = gpdm.neg_log_posterior(
-        model.Y_, model.X_, model.alpha_, model.beta_, model.w_, balance=9 / 3
+        model.Y_,
+        model.X_,
+        model.alpha_,
+        model.beta_,
+        model.w_,
+        balance=9 / 3,
+        w_prior_variance=kappa2,
     )
     assert model.neg_log_posterior() == pytest.approx(expected, rel=1e-12)
 

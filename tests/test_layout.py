@@ -16,6 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "gpdm"
 LAYERS = (
     "version",
     "errors",
+    "interrupts",
     "runtime",
     "atomic",
     "progress",

@@ -7,6 +7,9 @@ the parameters of both mappings marginalised out.
 
 import importlib
 
+from . import interrupts  # noqa: F401  first of all: its start-up signal handler precedes JAX
+
+# isort: split
 from . import datasets, io, mocap
 from .errors import InputError, NotFittedError
 from .linalg import CholeskyError, JitterWarning

@@ -4,17 +4,21 @@ Every subcommand has ``--help`` with examples. User errors (a missing or corrupt
 option, an unknown extension: `gpdm.errors.InputError`, ``OSError``, a kernel matrix that
 cannot be factorised) end with exit status 2 and one line on stderr, never a traceback;
 anything else is a bug in gpdm and ends with status 1, the traceback and a line asking to
-report it. Ctrl-C ends with status 130 and leaves no half-written output.
+report it. Ctrl-C ends with status 130 and SIGTERM with 143, and either leaves every output
+as it was (`gpdm.interrupts.interrupt_policy`). Before any work every command checks its outputs
+with one rule (`gpdm.files.check_outputs`) and its sizes against the memory and disk they need.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
 import traceback
 import warnings
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -22,11 +26,13 @@ import numpy as np
 
 from . import files, report
 from .errors import InputError
-from .files import Source
+from .files import Output, Source
+from .interrupts import Interrupted, check_interrupted, end_interrupted_command, interrupt_policy
 from .kernels import TPAMI_ALPHA
 from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
-from .settings import LEARNINGS
+from .settings import HYPER_RANGE, LEARNINGS
+from .validate import check_size
 from .version import __version__
 
 EXIT_BUG = 1
@@ -48,37 +54,35 @@ def _formatter(prog: str) -> argparse.HelpFormatter:
 # ----------------------------------------------------------------- shared pieces
 
 
-def _frame_ranges(spec: str, n_frames: int | None = None) -> list[int]:
-    """Frame indices from ``"40:90,120,130:140"`` (0-based, STOP excluded)."""
-    frames: list[int] = []
+def _frame_ranges(spec: str, n_frames: int) -> list[tuple[int, int]]:
+    """Frame ranges ``(start, stop)`` from ``"40:90,120,130:140"`` (0-based, STOP excluded),
+    each checked against a motion of ``n_frames`` frames before anything is built from them."""
+    ranges = []
     for part in spec.split(","):
-        part = part.strip()
         try:
-            if ":" in part:
-                start, stop = (int(v) for v in part.split(":"))
-                if not 0 <= start < stop:
-                    raise ValueError
-                frames.extend(range(start, stop))
-            else:
-                frames.append(int(part))
-                if frames[-1] < 0:
-                    raise ValueError
+            start, stop = (int(v) for v in part.split(":")) if ":" in part else (int(part),) * 2
         except ValueError:
+            start = stop = -1
+        stop = stop + 1 if ":" not in part else stop
+        if not 0 <= start < stop:
             raise InputError(
                 f"--missing: expected frame ranges like '40:90' or '40:90,120' (0-based, "
                 f"stop excluded), got {spec!r}"
-            ) from None
-    if n_frames is not None and frames and max(frames) >= n_frames:
-        raise InputError(
-            f"--missing: frame {max(frames)} is past the end of the motion ({n_frames} frames, "
-            f"0..{n_frames - 1})"
-        )
-    return frames
+            )
+        if stop > n_frames:
+            raise InputError(
+                f"--missing: frame {stop - 1} is past the end of the motion ({n_frames} frames, "
+                f"0..{n_frames - 1})"
+            )
+        ranges.append((start, stop))
+    return ranges
 
 
 def _mask(spec: str, n_frames: int) -> np.ndarray:
+    """The boolean mask ``(n_frames,)`` of the frames in ``spec`` (`_frame_ranges`)."""
     mask = np.zeros(n_frames, dtype=bool)
-    mask[_frame_ranges(spec, n_frames)] = True
+    for start, stop in _frame_ranges(spec, n_frames):
+        mask[start:stop] = True
     return mask
 
 
@@ -119,19 +123,72 @@ def _encode(sources: list[Source], encoding: str, root_rotation: str):
     return [s.Y for s in sources], None, headers.pop()
 
 
-def _model_input(path: str, asf: str | None, saved) -> tuple[np.ndarray, Source]:
-    """A motion or pose matrix for an existing model: its Y (data units) and the source."""
-    subsample = int(saved.metadata.get("extra", {}).get("subsample", 1))
-    source = _read_sources([path], asf, subsample)[0]
-    if saved.encoder is None:
-        if source.motion is not None:
-            raise InputError(
-                f"{path}: this model was trained on pose matrices; give a .csv or .npy input"
-            )
-        return _check_width(source.Y, saved, path), source
+class ModelInput(NamedTuple):
+    """A motion or pose matrix for an existing model: ``source`` as read, at its own rate, and
+    its poses ``Y`` (data units) at the model's rate, every ``step``-th input frame."""
+
+    source: Source
+    step: int
+    Y: np.ndarray
+
+    @property
+    def frames(self) -> np.ndarray:
+        """The input's rows at its own rate: motion frames (its channel order) or poses."""
+        return self.source.Y if self.source.motion is None else self.source.motion.frames
+
+    def at_model_rate(self) -> Source:
+        """The input with every ``step``-th frame."""
+        return self.source.subsample(self.step)
+
+
+def _model_input(path: str, asf: str | None, saved) -> ModelInput:
+    """A motion or pose matrix for an existing model (`ModelInput`)."""
+    source = files.read_input(path, asf)
+    step = _rate_step(source, saved)
+    if saved.encoder is None and source.motion is not None:
+        raise InputError(
+            f"{path}: this model was trained on pose matrices; give a .csv or .npy input"
+        )
     if source.motion is None:
-        return _check_width(source.Y, saved, path), source
-    return saved.encoder.transform(source.motion), source
+        return ModelInput(source, step, _check_width(source.Y[::step], saved, path))
+    _check_channels(source.motion, saved, path)
+    return ModelInput(source, step, saved.encoder.transform(source.motion[::step]))
+
+
+def _rate_step(source: Source, saved) -> int:
+    """Input frames per model frame: a motion's rate over the model's (a whole number), or for
+    pose matrices (which state no rate) the model's ``--subsample``."""
+    if source.motion is None or saved.encoder is None:
+        return int(saved.metadata.get("extra", {}).get("subsample", 1))
+    rate, model_rate = source.motion.fps, float(saved.metadata["encoder"]["fps"])
+    step = round(rate / model_rate)
+    if step < 1 or abs(rate / model_rate - step) > 1e-6 * step:
+        raise InputError(
+            f"{source.path}: the motion is at {rate:g} Hz and the model at {model_rate:g} Hz; "
+            "expected the model's rate or a whole multiple of it"
+        )
+    return step
+
+
+def _check_channels(motion, saved, path: str) -> None:
+    """The motion must have the channels of the model's training motions."""
+    expected = set(saved.metadata["encoder"]["motion_channels"])
+    missing, extra = (
+        sorted(expected - set(motion.channels)),
+        sorted(set(motion.channels) - expected),
+    )
+    if missing or extra:
+        raise InputError(
+            f"{path}: expected a motion on the model's skeleton ({len(expected)} channels); "
+            f"{_few(missing)} of the model's channels are missing, {_few(extra)} are not the "
+            "model's"
+        )
+
+
+def _few(names: list[str], shown: int = 3) -> str:
+    """``"2 (a, b)"`` or ``"40 (a, b, c, ...)"``: a count with the first few names."""
+    more = ", ..." if len(names) > shown else ""
+    return f"{len(names)} ({', '.join(names[:shown])}{more})" if names else "0"
 
 
 def _check_width(Y: np.ndarray, saved, path: str) -> np.ndarray:
@@ -139,6 +196,34 @@ def _check_width(Y: np.ndarray, saved, path: str) -> np.ndarray:
     if Y.shape[1] != D:
         raise InputError(f"{path}: expected {D} columns as the model's data, got {Y.shape[1]}")
     return Y
+
+
+def _model_rows(saved, given: ModelInput, Y: np.ndarray, start) -> np.ndarray:
+    """Poses ``Y`` at the model's rate as rows like `ModelInput.frames`: decoded motion frames
+    (the root integrated from ``start``) in the input's channel order, or the poses."""
+    if given.source.motion is None:
+        return Y
+    motion = saved.encoder.inverse_transform(Y, start=start)
+    return motion.frames[:, [motion.channels.index(c) for c in given.source.motion.channels]]
+
+
+def _interpolated(times: np.ndarray, rows: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Rows at ``wanted`` times, linear in time between ``rows`` at ``times`` (increasing);
+    before the first or after the last the nearest row."""
+    return np.column_stack([np.interp(wanted, times, rows[:, c]) for c in range(rows.shape[1])])
+
+
+def _write_input_rate(path: str, saved, given: ModelInput, rows: np.ndarray, skip: int):
+    """Write ``rows`` (like `ModelInput.frames`) at the input's rate, less the first ``skip``."""
+    motion = given.source.motion
+    if motion is None:
+        return _write(path, rows, saved, skip=skip)
+    motion = type(motion)(rows, motion.channels, motion.fps, motion.skeleton)
+    start = _root_start(Source(given.source.path, motion=motion), saved.encoder)
+    Y = saved.encoder.transform(motion)
+    return files.write_poses(
+        path, Y, saved.encoder, saved.channels, start=start, skip=skip, fps=motion.fps
+    )
 
 
 def _root_start(
@@ -160,6 +245,39 @@ def _root_start(
 
 def _write(path, Y: np.ndarray, saved, start=None, skip: int = 0) -> list[Path]:
     return files.write_poses(path, Y, saved.encoder, saved.channels, start=start, skip=skip)
+
+
+def _check_outputs(outputs, *inputs) -> None:
+    """`gpdm.files.check_outputs` of the files a command writes, against all its inputs."""
+    flat = [p for group in inputs for p in (group if isinstance(group, list) else [group])]
+    files.check_outputs(outputs, flat)
+
+
+def _motion_outputs(path: str, n: int = 1) -> list[Path]:
+    """Every file that writing ``n`` motion outputs to ``path`` replaces (numbered for n > 1,
+    with the ``.asf`` beside an ``.amc``)."""
+    return [f for k in range(1, n + 1) for f in files.motion_files(files.numbered(path, k, n))]
+
+
+def _room(path, n_frames: int, saved, name: str) -> None:
+    """``n_frames`` frames of this model's output must fit on the disk of ``path``."""
+    width = max(saved.model.mean_.shape[0], len(saved.channels or ()))
+    if saved.encoder is not None:
+        width = max(width, len(saved.metadata["encoder"]["motion_channels"]))
+    files.check_room(path, n_frames, width, name)
+
+
+@contextlib.contextmanager
+def _in_option_terms(**names: str):
+    """Library errors about an argument in the command's terms: with ``n_steps="--steps"``,
+    ``n_steps: ...`` is reported as ``--steps: ...``."""
+    try:
+        yield
+    except InputError as exc:
+        name, colon, rest = str(exc).partition(": ")
+        if not (colon and name in names):
+            raise
+        raise InputError(f"{names[name]}: {rest}") from None
 
 
 class Loaded(NamedTuple):
@@ -212,11 +330,28 @@ def _bounds(text: str) -> tuple[float, float]:
         low, high = (float(v) for v in text.split(":"))
     except ValueError:
         low = high = math.nan
-    if not 0 < low < high < math.inf:
+    if not HYPER_RANGE[0] <= low < high <= HYPER_RANGE[1]:
         raise argparse.ArgumentTypeError(
-            f"expected LOW:HIGH with 0 < LOW < HIGH, e.g. 1e-6:1e4, got {text!r}"
+            f"expected LOW:HIGH with {HYPER_RANGE[0]:g} <= LOW < HIGH <= {HYPER_RANGE[1]:g}, "
+            f"e.g. 1e-6:1e4, got {text!r}"
         )
     return low, high
+
+
+def _count(least: int):
+    """An argparse type: an integer of at least ``least``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = least - 1
+        if value < least:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {text!r}")
+        return value
+
+    parse.__name__ = f"integer >= {least}"
+    return parse
 
 
 def _fit_masks(specs: list[str] | None, Ys: list[np.ndarray], encoder) -> list[np.ndarray] | None:
@@ -251,7 +386,8 @@ def run_fit(Ys: list[np.ndarray], *, missing=None, label: str = "gpdm fit", **se
 def _fit(args: argparse.Namespace) -> int:
     from .io import save_model
 
-    out = Path(args.output)
+    out = files.check_suffix(args.output, (".gpdm",), "model")
+    _check_outputs([out], args.motion, args.asf)
     sources = _read_sources(args.motion, args.asf, args.subsample)
     Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
     masks = _fit_masks(args.missing, Ys, encoder)
@@ -301,36 +437,64 @@ def start_state(X: np.ndarray, spec: str, order: int) -> np.ndarray:
     return X[t] if order == 1 else X[t - 1 : t + 1]
 
 
-def generate_latents(model, x_start, steps: int, method: str, samples: int | None, seed: int):
-    """New latent trajectories ``(K, steps, d)`` by ``method`` (mean, optimize or hmc).
+#: mean-prediction steps simulated, decoded and written at a time by ``gpdm generate``
+CHUNK_STEPS = 100_000
+
+
+def generate_latents(
+    model, x_start, steps: int, method: str, samples: int | None, seed: int
+) -> list[Iterable[np.ndarray]]:
+    """New latent trajectories by ``method`` (mean, optimize or hmc), each as chunks ``(t, d)``.
 
     ``samples`` (K) defaults to 1 for mean and optimize (which give one trajectory) and 4 for
-    hmc (which needs at least 2).
+    hmc (which needs at least 2). Mean-prediction comes lazily in chunks of `CHUNK_STEPS`
+    steps, each continuing from the last point(s) of the one before, so that memory does not
+    grow with ``steps``; the others come whole.
     """
     if steps < 1:
         raise InputError(f"--steps: expected a positive number of frames, got {steps}")
     if method == "hmc":
         result = model.sample(x_start, steps, 4 if samples is None else samples, seed=seed)
-        return np.asarray(result.samples)
+        return [[X] for X in np.asarray(result.samples)]
     if samples not in (None, 1):
         raise InputError(f"--samples {samples} needs --method hmc; mean and optimize give one")
     if method == "optimize":
-        return model.optimize_trajectory(x_start=x_start, n_steps=steps)[None]
-    return model.simulate(x_start, steps)[None]
+        return [[model.optimize_trajectory(x_start=x_start, n_steps=steps)]]
+    return [_mean_chunks(model, x_start, steps)]
+
+
+def _mean_chunks(model, x_start, steps: int) -> Iterator[np.ndarray]:
+    """`GPDM.simulate` of ``steps`` points in chunks of `CHUNK_STEPS`."""
+    history = np.atleast_2d(x_start)
+    for done in range(0, steps, CHUNK_STEPS):
+        X = model.simulate(history, min(CHUNK_STEPS, steps - done))
+        history = np.vstack([history, X])[-model.order :]
+        yield X
 
 
 def _generate(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
+    n = 1 if args.method != "hmc" else 4 if args.samples is None else max(args.samples, 1)
+    paths = [files.numbered(args.output, k, n) for k in range(1, n + 1)]
+    _check_outputs(_motion_outputs(args.output, n), args.model)
     saved = load_file(args.model)
     model = saved.model
+    for path in paths:
+        _room(path, args.steps, saved, "--steps")
     x_start = start_state(model.X_[0], args.start, model.order)
-    trajectories = generate_latents(
-        model, x_start, args.steps, args.method, args.samples, args.seed
-    )
-    for k, X in enumerate(trajectories, start=1):
-        Y, _ = model.reconstruct(X)
-        written = _write(files.numbered(args.output, k, len(trajectories)), Y, saved)
-        print(f"wrote {', '.join(map(str, written))}: {len(Y)} generated frames ({args.method})")
+    terms = dict(n_steps="--steps", X_init="--steps", X="--steps", n_samples="--samples")
+    with _in_option_terms(**terms):
+        trajectories = generate_latents(
+            model, x_start, args.steps, args.method, args.samples, args.seed
+        )
+        outputs = [
+            Output(path, args.steps, (model.reconstruct(X)[0] for X in chunks))
+            for path, chunks in zip(paths, trajectories, strict=True)
+        ]
+        files.write_outputs(outputs, saved.encoder, saved.channels)
+    for path in paths:
+        written = ", ".join(map(str, files.motion_files(path)))
+        print(f"wrote {written}: {args.steps} generated frames ({args.method})")
     return 0
 
 
@@ -339,39 +503,63 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _forecast(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
+    _check_outputs(_motion_outputs(args.output), args.model, args.motion, args.asf)
     saved = load_file(args.model)
-    Y_obs, source = _model_input(args.motion, args.asf, saved)
+    given = _model_input(args.motion, args.asf, saved)
     if args.horizon < 1:
         raise InputError(f"--horizon: expected a positive number of frames, got {args.horizon}")
-    Y_new = np.asarray(saved.model.forecast(Y_obs, args.horizon, optimize=args.optimize))
-    written = _write(
-        args.output,
-        np.vstack([Y_obs, Y_new]),
-        saved,
-        start=_root_start(source, saved.encoder),
-        skip=0 if args.with_observed else len(Y_obs),
-    )
+    T, step = len(given.frames), given.step
+    _room(args.output, args.horizon + (T if args.with_observed else 0), saved, "--horizon")
+    last = (len(given.Y) - 1) * step  # the input frame of the last model-rate frame
+    ahead = -(-(T - 1 + args.horizon - last) // step)  # model-rate frames to reach the horizon
+    with _in_option_terms(horizon="--horizon", Y_observed=args.motion):
+        Y_new = np.asarray(saved.model.forecast(given.Y, ahead, optimize=args.optimize))
+    Y = np.vstack([given.Y, Y_new])
+    start = _root_start(given.at_model_rate(), saved.encoder)
+    if step == 1:
+        skip = 0 if args.with_observed else T
+        written = _write(args.output, Y, saved, start=start, skip=skip)
+    else:
+        times = np.concatenate([np.arange(T), last + step * np.arange(1, ahead + 1)])
+        rows = np.vstack([given.frames, _model_rows(saved, given, Y, start)[len(given.Y) :]])
+        first = 0 if args.with_observed else T - 1
+        wanted = _interpolated(times, rows, np.arange(first, T + args.horizon))
+        written = _write_input_rate(args.output, saved, given, wanted, skip=int(first > 0))
     print(
-        f"wrote {', '.join(map(str, written))}: {args.horizon} forecast frames after "
-        f"{len(Y_obs)} observed"
+        f"wrote {', '.join(map(str, written))}: {args.horizon} forecast frames after {T} observed"
     )
     return 0
 
 
 def _fill(args: argparse.Namespace) -> int:
     files.output_kind(args.output)
+    _check_outputs(_motion_outputs(args.output), args.model, args.motion, args.asf)
     saved = load_file(args.model)
-    Y, source = _model_input(args.motion, args.asf, saved)
-    given = _mask(args.missing, len(Y))
-    filled = np.asarray(saved.model.fill_missing(Y, given, encoder=saved.encoder))
-    before = (given if saved.encoder is None else saved.encoder.missing_frames(given)) & ~given
-    start = _root_start(source, saved.encoder, filled, given)
-    written = _write(args.output, filled, saved, start=start)
-    extra = f" (and the root velocity of {int(before.sum())} before)" if before.any() else ""
-    print(
-        f"wrote {', '.join(map(str, written))}: {int(given.sum())} of {len(Y)} frames filled "
-        f"in{extra}"
-    )
+    given = _model_input(args.motion, args.asf, saved)
+    T, step = len(given.frames), given.step
+    lost = _mask(args.missing, T)
+    mask = lost[::step]
+    filled = np.asarray(saved.model.fill_missing(given.Y, mask, encoder=saved.encoder))
+    start = _root_start(given.at_model_rate(), saved.encoder, filled, mask)
+    if step == 1:
+        written = _write(args.output, filled, saved, start=start)
+    else:
+        rows = given.frames.copy()
+        at = np.flatnonzero(mask) * step
+        rows[at] = _model_rows(saved, given, filled, start)[mask]
+        known = ~lost
+        known[at] = True
+        times = np.flatnonzero(known)
+        rows = _interpolated(times, rows[known], np.arange(T))
+        written = _write_input_rate(args.output, saved, given, rows, skip=0)
+    before = (mask if saved.encoder is None else saved.encoder.missing_frames(mask)) & ~mask
+    if step > 1:
+        extra = (
+            f" ({int(mask.sum())} at the model's rate, 1 frame in {step}; the rest interpolated)"
+        )
+    else:
+        extra = f" (and the root velocity of {int(before.sum())} before)" if before.any() else ""
+    print(f"wrote {', '.join(map(str, written))}: {int(lost.sum())} of {T} frames filled in{extra}")
     return 0
 
 
@@ -380,6 +568,10 @@ def _fill(args: argparse.Namespace) -> int:
 
 PLOT_KINDS = ("latent", "variance", "history", "poses")
 IMAGE_TYPES = (".png", ".pdf", ".svg")
+#: memory a picture takes per pixel while drawn and saved (RGBA buffer and copies), about
+PIXEL_BYTES = 16
+#: memory matplotlib takes per drawn point of a generated trajectory, about
+POINT_BYTES = 1000
 
 
 def _image_path(path: str) -> Path:
@@ -434,9 +626,15 @@ def _plot(args: argparse.Namespace) -> int:
     from matplotlib.figure import Figure
 
     path = _image_path(args.output)
+    _check_outputs([path], args.model)
+    check_size(
+        args.width * args.height, PIXEL_BYTES, f"--width {args.width} --height {args.height}"
+    )
+    check_size(args.steps, POINT_BYTES, "--steps")
     saved = load_file(args.model)
     fig = Figure(figsize=(args.width / args.dpi, args.height / args.dpi), dpi=args.dpi)
-    draw_plot(saved, args.kind, fig, steps=args.steps)
+    with _in_option_terms(n_steps="--steps"):
+        draw_plot(saved, args.kind, fig, steps=args.steps)
     fig.tight_layout()
     save_figure(fig, path)
     print(f"wrote {path}: {args.kind} plot, {args.width}x{args.height} pixels")
@@ -462,6 +660,8 @@ def _animation_motions(args: argparse.Namespace) -> list:
 def _animate(args: argparse.Namespace) -> int:
     from .plots import animate
 
+    files.check_suffix(args.output, (".gif", ".mp4"), "animation")
+    _check_outputs([args.output], args.motion, args.asf, args.model)
     motions = _animation_motions(args)
     titles = args.titles.split(",") if args.titles else [Path(p).stem for p in args.motion]
     n = animate(motions, args.output, titles=titles, fps=args.fps)
@@ -657,7 +857,7 @@ def _add_fit(sub) -> None:
 def _add_generate(sub) -> None:
     p = _subparser(sub, "generate", "new motion from a model", GENERATE_EXAMPLES, _generate)
     p.add_argument("model", metavar="MODEL")
-    p.add_argument("--steps", type=int, required=True, metavar="N", help="frames to generate")
+    p.add_argument("--steps", type=_count(1), required=True, metavar="N", help="frames to generate")
     p.add_argument(
         "--start",
         default="last",
@@ -671,7 +871,7 @@ def _add_generate(sub) -> None:
         help="mean prediction, optimised trajectory (Sec. 3.2) or HMC samples",
     )
     p.add_argument(
-        "--samples", type=int, metavar="K", help="HMC samples, K >= 2 (K files; default 4)"
+        "--samples", type=_count(2), metavar="K", help="HMC samples, K >= 2 (K files; default 4)"
     )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the HMC sampler")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help=".bvh .amc .csv .npy")
@@ -687,7 +887,9 @@ def _add_model_input(p) -> None:
 def _add_forecast(sub) -> None:
     p = _subparser(sub, "forecast", "continue a motion", FORECAST_EXAMPLES, _forecast)
     _add_model_input(p)
-    p.add_argument("--horizon", type=int, required=True, metavar="H", help="frames to forecast")
+    p.add_argument(
+        "--horizon", type=_count(1), required=True, metavar="H", help="frames to forecast"
+    )
     p.add_argument("--with-observed", action="store_true", help="write observed frames too")
     p.add_argument("--optimize", action="store_true", help="optimise the prediction (Sec. 3.3)")
 
@@ -702,10 +904,12 @@ def _add_plot(sub) -> None:
     p = _subparser(sub, "plot", "draw a picture of a model", PLOT_EXAMPLES, _plot)
     p.add_argument("model", metavar="MODEL")
     p.add_argument("--kind", choices=PLOT_KINDS, default="latent")
-    p.add_argument("--steps", type=int, default=0, metavar="N", help="latent: add N generated")
-    p.add_argument("--width", type=int, default=800, help="pixels")
-    p.add_argument("--height", type=int, default=600, help="pixels")
-    p.add_argument("--dpi", type=int, default=100)
+    p.add_argument(
+        "--steps", type=_count(0), default=0, metavar="N", help="latent: add N generated"
+    )
+    p.add_argument("--width", type=_count(1), default=800, help="pixels")
+    p.add_argument("--height", type=_count(1), default=600, help="pixels")
+    p.add_argument("--dpi", type=_count(1), default=100)
     p.add_argument("-o", "--output", required=True, metavar="PNG", help=".png .pdf .svg")
 
 
@@ -772,16 +976,23 @@ def main(argv: list[str] | None = None) -> int:
         warnings.simplefilter("default")
         warnings.showwarning = _show_warning
         try:
-            return args.run(args)
+            with interrupt_policy():
+                try:
+                    return args.run(args)
+                except Exception:
+                    check_interrupted()  # an interrupt that JAX wrapped in an error of its own
+                    raise
         except (InputError, OSError, np.linalg.LinAlgError) as exc:
             print(f"gpdm {args.command}: error: {_one_line(exc)}", file=sys.stderr)
             return EXIT_USAGE
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             print(
-                f"gpdm {args.command}: interrupted; no output was left half-written",
+                f"gpdm {args.command}: interrupted; no output was replaced or left half-written",
                 file=sys.stderr,
             )
-            return EXIT_INTERRUPTED
+            status = exc.status if isinstance(exc, Interrupted) else EXIT_INTERRUPTED
+            end_interrupted_command(status)
+            return status
         except Exception:
             traceback.print_exc()
             print(

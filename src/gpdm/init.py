@@ -16,12 +16,15 @@ def pca_latents(Y: np.ndarray, latent_dim: int) -> np.ndarray:
     """
     N = Y.shape[0]
     lam, U = np.linalg.eigh(Y.T @ Y / (N - 1))
-    lam, U = lam[::-1][:latent_dim], U[:, ::-1][:, :latent_dim]
-    if np.any(lam <= 1e-12 * max(lam[0], 1e-300)):
+    lam, U = lam[::-1], U[:, ::-1]
+    rank = int(np.sum(lam > 1e-12 * max(lam[0], 1e-300)))
+    if rank < latent_dim:
         raise InputError(
-            f"latent_dim: the data have fewer than {latent_dim} directions of non-zero variance "
-            f"(top eigenvalues {lam.tolist()}); use a smaller latent_dim"
+            f"latent_dim: the data vary in only {rank} independent direction(s) (of "
+            f"{Y.shape[1]} channels, {N} frames), fewer than latent_dim = {latent_dim}; use "
+            f"latent_dim <= {rank}"
         )
+    lam, U = lam[:latent_dim], U[:, :latent_dim]
     U = U * np.sign(U[np.argmax(np.abs(U), axis=0), np.arange(latent_dim)])
     return Y @ U / np.sqrt(lam)
 

@@ -30,11 +30,13 @@ from .state import FittedState
 from .validate import (
     as_sequences,
     check_count,
+    check_size,
     finite_array,
     history,
     new_sequence,
     points,
     positive_float,
+    trajectory_bytes,
     with_masks,
 )
 
@@ -321,6 +323,7 @@ class GPDM:
         """
         state = self.state_
         batch, single = points(X, "X", (state.latent_dim,), state.latent_dim, state.order)
+        check_size(len(batch), 16 * (state.n_channels + 1), "X")
         mean, var = (np.asarray(a) for a in reconstruct_jit(state.predictor, batch))
         return (mean[0], float(var[0])) if single else (mean, var)
 
@@ -340,7 +343,7 @@ class GPDM:
         """
         state = self._dynamic_state("simulate")
         start = self._history(state, x_start)[-state.order :]
-        n_steps = check_count(n_steps, "n_steps")
+        n_steps = check_size(check_count(n_steps, "n_steps"), 16 * state.latent_dim, "n_steps")
         return np.asarray(simulate_jit(state.predictor, state.dynamics, start, n_steps))
 
     @compute
@@ -408,6 +411,10 @@ class GPDM:
         start = self._history(state, x_start)
         n_steps = check_count(n_steps, "n_steps")
         n_samples = check_count(n_samples, "n_samples", least=2)
+        d, M = state.latent_dim, sum(len(x) for x in state.X)
+        check_size(
+            n_steps, 8 * (4 * d * d * n_steps + 4 * (n_steps + M) + n_samples * d), "n_steps"
+        )
         options = dict(
             n_warmup=check_count(n_warmup, "n_warmup"),
             thin=check_count(thin, "thin"),
@@ -462,10 +469,12 @@ class GPDM:
                     "optimize_trajectory: give X_init, or x_start and n_steps to start from "
                     "the mean-prediction"
                 )
+            check_size(check_count(n_steps, "n_steps"), trajectory_bytes(n_steps, state), "n_steps")
             X_init = self.simulate(x_start, n_steps)
         elif n_steps is not None:
             raise InputError("n_steps: only used when X_init is None (X_init has its length)")
         X, _ = points(X_init, "X_init", (d,), d, order)
+        check_size(len(X), trajectory_bytes(len(X), state), "X_init")
         if x_start is None:
             if len(X) <= order:
                 raise InputError(
@@ -566,6 +575,8 @@ class GPDM:
         state = self._dynamic_state("forecast")
         Yc, mask = self._new_sequence(state, Y_observed, missing, "Y_observed")
         horizon = check_count(horizon, "horizon")
+        extra = trajectory_bytes(len(Yc) + horizon, state) if optimize else 0
+        check_size(horizon, 16 * (state.n_channels + state.latent_dim) + extra, "horizon")
         max_iter = check_count(max_iter, "max_iter")
         infer.check_likelihood(likelihood)
         return infer.forecast(state, Yc, mask, horizon, bool(optimize), likelihood, max_iter)

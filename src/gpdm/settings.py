@@ -46,6 +46,8 @@ LEARNINGS = ("map", "balanced", "fixed", "two_stage")
 DEFAULT_LEARNING = "map"
 W_UPDATES = ("gradient", "closed_form")
 INITS = ("pca", "random")
+#: the widest box for the hyperparameters: outside it the kernel matrices overflow
+HYPER_RANGE = (1e-100, 1e100)
 #: TPAMI's R (HMC samples of X per E-step) and I (outer EM iterations) for ``"two_stage"``
 TWO_STAGE_SAMPLES, TWO_STAGE_ITERATIONS = 50, 10
 
@@ -103,9 +105,10 @@ class Settings:
         if len(self.hyper_bounds) != 2:
             raise InputError(f"hyper_bounds: expected (low, high), got {self.hyper_bounds!r}")
         low, high = (positive_float(v, "hyper_bounds") for v in self.hyper_bounds)
-        if not low < high:
+        if not (HYPER_RANGE[0] <= low < high <= HYPER_RANGE[1]):
             raise InputError(
-                f"hyper_bounds: expected (low, high) with low < high, got {(low, high)}"
+                f"hyper_bounds: expected (low, high) with {HYPER_RANGE[0]:g} <= low < high <= "
+                f"{HYPER_RANGE[1]:g} (beyond, the kernels overflow), got {(low, high)}"
             )
         if self.beta_init is not None:
             positive_vector(self.beta_init, 3, "beta_init", ("β1", "β2", "β3"))

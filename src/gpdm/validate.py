@@ -5,6 +5,7 @@ Every message names the argument, says what was expected, what was got, and what
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -223,3 +224,58 @@ def new_sequence(Y_new, missing, D: int, order: int, name: str):
     check_frames(Ys, order, name)
     mask = None if masks is None or not masks[0].any() else masks[0]
     return Ys[0], mask
+
+
+#: the share of this machine's physical memory one gpdm call may plan to use (`memory_limit`)
+MEMORY_SHARE = 0.5
+#: the memory limit where the physical memory cannot be read (8 GiB)
+FALLBACK_MEMORY = 8 * 2**30
+
+
+def memory_limit() -> int:
+    """The bytes one gpdm call may plan to allocate: `MEMORY_SHARE` of the physical memory
+    (`FALLBACK_MEMORY` where the system does not say), or ``GPDM_MEMORY_LIMIT`` (bytes) if set."""
+    value = os.environ.get("GPDM_MEMORY_LIMIT", "").strip()
+    if value:
+        try:
+            return int(float(value))
+        except ValueError:
+            raise InputError(
+                f"GPDM_MEMORY_LIMIT: expected a number of bytes, got {value!r}"
+            ) from None
+    try:
+        return int(MEMORY_SHARE * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return FALLBACK_MEMORY
+
+
+def human_bytes(n: float) -> str:
+    """``n`` bytes as text with a binary unit, e.g. ``5.9 TiB``."""
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")
+
+
+def check_size(n: int, bytes_per_item: float, name: str, limit: int | None = None) -> int:
+    """``n`` items of ``bytes_per_item`` bytes each must fit in ``limit`` (`memory_limit`).
+
+    Called before any allocation, so that a huge size is a clear `InputError` naming ``name``
+    rather than an XLA abort or ``MemoryError``. Returns ``n``.
+    """
+    limit = memory_limit() if limit is None else limit
+    need = float(n) * float(bytes_per_item)
+    if need > limit:
+        raise InputError(
+            f"{name}: {n} would need about {human_bytes(need)} of memory, more than gpdm's "
+            f"limit of {human_bytes(limit)} (half this machine's memory, or GPDM_MEMORY_LIMIT); "
+            "use a smaller value"
+        )
+    return n
+
+
+def trajectory_bytes(n: int, state) -> int:
+    """Bytes per point of optimising or scoring a trajectory of ``n`` points with a fitted
+    ``state``: kernel rows against the trajectory and the training points, and gradients."""
+    return 32 * (n + sum(len(x) for x in state.X))

@@ -3,7 +3,9 @@
 Frames are numbered consecutively; each frame lists every bone that has dofs once, in any
 order, with as many values as its ASF ``dof`` line. A `Motion` read from an AMC keeps the bone
 order of the file's first frame, so reading and writing gives the same numbers in the same
-order. The CMU files state no frame rate; it is 120 Hz, the default here.
+order. The CMU files state no frame rate; it is 120 Hz, the default here. gpdm writes the rate
+in its first comment line (``# AMC written by gpdm for skeleton S, fps: 30``), and reads
+``fps: RATE`` back from any comment line before the frames.
 """
 
 from __future__ import annotations
@@ -29,8 +31,11 @@ def _frame_number(token: str, expected: int | None, path: Path, line: int) -> in
     return number
 
 
-def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS) -> Motion:
-    """Read an AMC file for ``skeleton``; `MocapFormatError` when it is corrupt or mismatched."""
+def read_amc(path: str | Path, skeleton: Skeleton, fps: float | None = None) -> Motion:
+    """Read an AMC file for ``skeleton``; `MocapFormatError` when it is corrupt or mismatched.
+
+    ``fps``: the frame rate; None: ``fps: RATE`` in a comment before the frames, else `CMU_FPS`.
+    """
     path = Path(path)
     width = {j.name: len(j.dofs) for j in skeleton.joints if j.dofs}
     order: list[str] | None = None  # bone order of the first frame
@@ -55,6 +60,8 @@ def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS) -> Moti
     for number, line in enumerate(read_lines(path, "AMC"), start=1):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
+            if not rows and "fps:" in tokens and fps is None:
+                fps = _rate(tokens[tokens.index("fps:") + 1 :], path, number)
             continue
         if tokens[0].startswith(":"):
             if rows or tokens[0].upper() not in _HEADERS:
@@ -108,10 +115,23 @@ def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS) -> Moti
     if skeleton.units.get("angle") == "rad" and ":DEGREES" not in headers:
         rotation = [k for k, c in enumerate(channels) if c.split(".")[-1] in ROTATIONS]
         frames[:, rotation] = np.degrees(frames[:, rotation])
-    return Motion(frames, channels, fps, skeleton)
+    return Motion(frames, channels, CMU_FPS if fps is None else fps, skeleton)
 
 
-def load_amc(asf: str | Path | Skeleton, amc: str | Path, fps: float = CMU_FPS) -> Motion:
+def _rate(tokens: list[str], path: Path, line: int) -> float:
+    """The frame rate after ``fps:`` in a comment: ``tokens`` must be that one number."""
+    try:
+        (rate,) = (float(t) for t in tokens)
+    except ValueError:
+        rate = float("nan")
+    if not 0 < rate < float("inf"):
+        raise MocapFormatError(
+            path, line, f"expected 'fps: RATE' (a positive number) in the comment, got {tokens}"
+        )
+    return rate
+
+
+def load_amc(asf: str | Path | Skeleton, amc: str | Path, fps: float | None = None) -> Motion:
     """The `Motion` of AMC file ``amc`` on skeleton ``asf`` (an ASF path or a `Skeleton`)."""
     skeleton = asf if isinstance(asf, Skeleton) else load_asf(asf)
     return read_amc(amc, skeleton, fps)
@@ -119,17 +139,30 @@ def load_amc(asf: str | Path | Skeleton, amc: str | Path, fps: float = CMU_FPS) 
 
 def format_amc(motion: Motion) -> str:
     """AMC text: ``:FULLY-SPECIFIED``, ``:DEGREES``, frames from 1, bones in channel order."""
+    return amc_header(motion) + amc_frames(motion)
+
+
+def amc_header(motion: Motion) -> str:
+    """The lines before the frames: a comment with the frame rate, and the headers."""
+    return (
+        f"# AMC written by gpdm for skeleton {motion.skeleton.name}, fps: "
+        f"{format_numbers([motion.fps])}\n:FULLY-SPECIFIED\n:DEGREES\n"
+    )
+
+
+def amc_frames(motion: Motion, first: int = 1) -> str:
+    """The frames of ``motion`` as AMC text, numbered from ``first``, bones in channel order."""
     skeleton = motion.skeleton
     bones = list(dict.fromkeys(c.rsplit(".", 1)[0] for c in motion.channels))
     columns = [
         [motion.channels.index(f"{b}.{d}") for d in skeleton.joints[skeleton.index(b)].dofs]
         for b in bones
     ]
-    lines = [f"# AMC written by gpdm for skeleton {skeleton.name}", ":FULLY-SPECIFIED", ":DEGREES"]
-    for t, frame in enumerate(motion.frames, start=1):
+    lines = []
+    for t, frame in enumerate(motion.frames, start=first):
         lines.append(str(t))
         lines.extend(f"{b} {format_numbers(frame[c])}" for b, c in zip(bones, columns, strict=True))
-    return "\n".join(lines) + "\n"
+    return "".join(line + "\n" for line in lines)
 
 
 def save_amc(path: str | Path, motion: Motion) -> None:

@@ -220,7 +220,26 @@ def to_bvh_motion(motion: Motion) -> Motion:
 def format_bvh(motion: Motion) -> str:
     """BVH text of ``motion`` (converted by `to_bvh_motion` first)."""
     motion = to_bvh_motion(motion)
-    skel = motion.skeleton
+    return bvh_header(motion, len(motion)) + bvh_frames(motion)
+
+
+def bvh_header(motion: Motion, n_frames: int) -> str:
+    """The text before the frame lines of a BVH file of ``n_frames`` frames of ``motion``
+    (BVH-ready, `to_bvh_motion`): the hierarchy, ``MOTION``, the frame count and time."""
+    lines, _ = _hierarchy(motion.skeleton)
+    lines += ["MOTION", f"Frames: {n_frames}", f"Frame Time: {format_numbers([1 / motion.fps])}"]
+    return "\n".join(lines) + "\n"
+
+
+def bvh_frames(motion: Motion) -> str:
+    """The frame lines of ``motion`` (BVH-ready), in the channel order of `bvh_header`."""
+    _, order = _hierarchy(motion.skeleton)
+    columns = [motion.channels.index(c) for c in order]
+    return "".join(format_numbers(frame) + "\n" for frame in motion.frames[:, columns])
+
+
+def _hierarchy(skel: Skeleton) -> tuple[list[str], list[str]]:
+    """The ``HIERARCHY`` lines of a BVH-ready skeleton, and its channels in file order."""
     lines = ["HIERARCHY"]
     order: list[str] = []
 
@@ -249,10 +268,7 @@ def format_bvh(motion: Motion) -> str:
         lines.append(pad + "}")
 
     write(0, 0)
-    columns = [motion.channels.index(c) for c in order]
-    lines += ["MOTION", f"Frames: {len(motion)}", f"Frame Time: {format_numbers([1 / motion.fps])}"]
-    lines.extend(format_numbers(frame) for frame in motion.frames[:, columns])
-    return "\n".join(lines) + "\n"
+    return lines, order
 
 
 def save_bvh(path: str | Path, motion: Motion) -> None:
