@@ -26,7 +26,6 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.linalg import lapack
 
 JITTER_START = 1e-10
 JITTER_MAX = 1e-6
@@ -47,6 +46,8 @@ def _host_inverse(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Fortran-ordered arrays; since ``K`` is symmetric, its transpose view is used in and out,
     so no matrix is transposed or copied in memory beyond what LAPACK itself needs.
     """
+    from scipy.linalg import lapack  # on first use: importing scipy.linalg takes 0.4 s
+
     n = K.shape[0]
     failed = (np.array([np.inf, np.nan]), np.full((n, n), np.nan))
     KF = K.T  # Fortran-ordered view of the same (symmetric) matrix
