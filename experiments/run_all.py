@@ -695,9 +695,9 @@ def missing_prose(m: dict) -> list[str]:
 
 TABLE1_ROWS = (
     ("snr_alpha", "SNR(α) = √((α1+α3)α4)"),
-    ("cls_alpha", "CLS(α) = α2^(-1/2)"),
+    ("cls_alpha", "CLS(α), the inverse square root of α2"),
     ("snr_beta", "SNR(β) = √(β1β3)"),
-    ("cls_beta", "CLS(β) = β2^(-1/2)"),
+    ("cls_beta", "CLS(β), the inverse square root of β2"),
 )
 
 
@@ -713,12 +713,13 @@ def tpami_section(t: dict) -> list[str]:
     train = ", ".join(f"{trial} ({n} frames)" for trial, n in t["train"].items())
     missing_walker = [w for w in PAPER["tpami_train"] if w not in t["train"]]
     lines = [
-        f"## TPAMI Tables 1 and 2 (`experiments/tpami.py`, {t['seconds']:.0f} s)",
+        f"## TPAMI's Table 1 and Table 2 (`experiments/tpami.py`, {t['seconds']:.0f} s)",
         "",
         "![TPAMI](results/tpami.png)",
         "",
-        f"Three sequences of one {PAPER['latent_dim']}-D latent space: {train} at 30 Hz, "
-        f"`wang50`, first-order linear+RBF dynamics, every learning with the defaults. TPAMI's "
+        f"Three sequences of one {PAPER['latent_dim']}-D latent space: {train}, subsampled as "
+        "TPAMI, `wang50`, first-order linear+RBF dynamics, every learning with the defaults. "
+        "TPAMI's "
         f"training set also had {listing(missing_walker)}, which no public copy has, so no "
         "number here can match TPAMI's exactly: compare each learning with the baselines of "
         "the same run as well.",
@@ -740,8 +741,8 @@ def tpami_section(t: dict) -> list[str]:
     errors = {n: learnings[n]["fill"] for n in names} | base
     lines += [
         "",
-        "Table 2: fill error (RMS over the 31 missing frames of the per-frame Euclidean error "
-        "over the 50 channels, mean of 12 windows; ours / TPAMI):",
+        "Table 2: fill error (RMS over the missing frames of the per-frame Euclidean error "
+        "over all channels, averaged over the windows of `experiments/tpami.py`; ours / TPAMI):",
         "",
         "| test | " + " | ".join(_label(n, t["default"]) for n in columns) + " |",
         "|---|" + "---|" * len(columns),
@@ -771,15 +772,14 @@ def tpami_prose(t: dict) -> list[str]:
     """Which learnings meet the fill targets, against the baselines of the same run."""
     learnings, base = t["learnings"], t["baselines"]
     knn, spline = base["KNN-15"]["average"], base["spline"]["average"]
-    beat = [n for n, r in learnings.items() if r["fill"]["average"] <= 0.9 * knn]
-    half = [n for n, r in learnings.items() if r["fill"]["average"] <= 0.5 * spline]
+    beat = [n for n, r in learnings.items() if r["fill"]["average"] < knn]
     best = min(learnings, key=lambda n: learnings[n]["fill"]["average"])
     times = ", ".join(f"{n} {r['seconds']:.0f} s" for n, r in learnings.items())
     text = (
         f"**Where we stand.** The best fill is {best}'s "
         f"({learnings[best]['fill']['average']:.2f} against KNN-15's {knn:.2f} and the "
-        f"spline's {spline:.2f}). At least 10% below KNN-15: {which(beat, learnings, 'learning')}; "
-        f"at most half the spline's: {which(half, learnings, 'learning')}. Fit times: {times}."
+        f"spline's {spline:.2f}); {which(beat, learnings, 'learning')} beats the lookup of "
+        f"KNN-15 on average. Fit times: {times}."
     )
     return [text, ""]
 

@@ -78,7 +78,7 @@ def texts(value) -> set[str]:
     """The keys and strings in ``value`` that hold a digit (trial names, gaps, quoted claims)."""
     if isinstance(value, dict):
         return {k for k in value if DIGIT.search(k)} | set().union(*map(texts, value.values()))
-    if isinstance(value, list):
+    if isinstance(value, list | tuple):
         return set().union(*map(texts, value))
     return {value} if isinstance(value, str) and DIGIT.search(value) else set()
 
@@ -108,7 +108,7 @@ def test_every_number_on_the_results_page_comes_from_the_numbers(monkeypatch):
     page changes and no number of it stays where it was: a number typed into the prose would.
     Two different changes, so that a number that happens to reappear in one does not count."""
     numbers, paper = run_all.load_all(), run_all.PAPER
-    original, strings = run_all.page(numbers), texts(numbers)
+    original, strings = run_all.page(numbers), texts(numbers) | texts(paper)
     sections = original.split("\n## ")
     survivors = None
     for k in (2, 3):

@@ -331,6 +331,8 @@ def learn(
         X0, alpha0, beta0, w0 = em.X_mode, em.alpha, em.beta, em.w
         free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
 
+    # the optimiser works on Y / scale; what it reports is shifted back to the data's units
+    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
     bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
     try:
         result = fit_map(
@@ -348,7 +350,7 @@ def learn(
             ftol=settings.ftol,
             gtol=settings.gtol,
             hyper_bounds=settings.hyper_bounds,
-            callback=callback if bar is None else _with_bar(bar, callback),
+            callback=_reporting(shift, bar, callback),
         )
     finally:
         if bar is not None:
@@ -361,7 +363,6 @@ def learn(
             JitterWarning,
             stacklevel=4,
         )
-    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
     converged, message = result.converged, result.message
     if em is not None:  # the hyperparameters' stage decides too
         converged = converged and em.converged
@@ -462,11 +463,16 @@ def _upsample_latents(X_sub: Sequence[np.ndarray], lengths: list[int]) -> np.nda
     return np.concatenate(out)
 
 
-def _with_bar(bar: ProgressBar, callback):
-    """A fit callback that advances ``bar`` and then calls ``callback`` (if any)."""
+def _reporting(shift: float, bar: ProgressBar | None, callback):
+    """The fit callback: each value in the data's units (plus ``shift``) to ``bar`` and then to
+    ``callback`` (either may be None); what ``callback`` returns stops the fit."""
+    if bar is None and callback is None:
+        return None
 
     def report(iteration: int, value: float):
-        bar(iteration, value)
+        value += shift
+        if bar is not None:
+            bar(iteration, value)
         return callback(iteration, value) if callback is not None else None
 
     return report

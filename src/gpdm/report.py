@@ -56,6 +56,11 @@ def format_info(saved, path: str) -> str:
         "settings: "
         + ", ".join(f"{k}={v!r}" for k, v in meta["settings"].items() if k != "latent_dim"),
     ]
+    state = model.state_
+    lines.append(
+        f"learning: {state.settings.method}"
+        + (f", on the data over the scale {state.scale:.6g}" if state.scale != 1 else "")
+    )
     fit = meta["fit"]
     if fit["n_iter"] is not None:
         state = "converged" if fit["converged"] else "not converged"
