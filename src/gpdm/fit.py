@@ -299,6 +299,7 @@ def learn(
         )
     X0 = initial_latents(settings, Y_all, lengths, masks, X_init)
     scale = data_scale(Y_all[observed]) if resolved.standardize else 1.0
+    Y_fit = Y_all[s.observed_index()] / scale  # the observed poses the optimiser sees
     alpha0, beta0, w0 = resolved.alpha0, resolved.beta0, np.ones(D)
     free_alpha, free_beta, w_update = resolved.free_alpha, resolved.free_beta, settings.w_update
     longest = max((b - a for m in masks or [] for a, b in gaps(m)), default=0)
@@ -315,7 +316,7 @@ def learn(
         from .two_stage import estimate_hyperparameters  # blackjax: loaded on first use
 
         em = estimate_hyperparameters(
-            Y_all[s.observed_index()] / scale,
+            Y_fit,
             X0,
             alpha0,
             beta0,
@@ -336,7 +337,7 @@ def learn(
     bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
     try:
         result = fit_map(
-            Y_all[s.observed_index()] / scale,
+            Y_fit,
             X0,
             alpha0,
             beta0,
