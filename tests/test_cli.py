@@ -644,6 +644,18 @@ def test_demo_runs_offline_and_writes_its_files(tmp_path, capsys, monkeypatch):
         assert png.size == (640, 560)
 
 
+def test_demo_checks_its_outputs_before_any_work(tmp_path, capsys):
+    folder = tmp_path / "demo"
+    (folder / "walk.gif").mkdir(parents=True)  # a folder where a picture goes
+    status, _, err = _run(capsys, "demo", "-o", folder, "--frames", "40", "--max-iter", "3")
+    assert "walk.gif: is a folder" in _one_line_error(status, err)
+    assert sorted(p.name for p in folder.iterdir()) == ["walk.gif"]
+    (tmp_path / "file").write_text("mine")
+    status, _, err = _run(capsys, "demo", "-o", tmp_path / "file")
+    assert "demo writes into a folder" in _one_line_error(status, err)
+    assert (tmp_path / "file").read_text() == "mine"
+
+
 @pytest.mark.parametrize("error", [ValueError("operands could not be broadcast"), KeyError("x")])
 def test_internal_errors_are_reported_as_bugs(work, capsys, monkeypatch, error):
     """Only user errors exit 2 with one line; anything else is a bug: exit 1 and a traceback."""

@@ -708,7 +708,11 @@ def _demo(args: argparse.Namespace) -> int:
     from .mocap import PoseEncoder
 
     out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file; the demo writes into a folder, give another -o")
     out.mkdir(parents=True, exist_ok=True)
+    paths = {name: out / name for name in ("walk.gpdm", "generated.bvh", "walk.gif", "latent.png")}
+    _check_outputs(list(paths.values()), args.amc, args.asf)
     motion, description = _demo_motion(args)
     encoder = PoseEncoder(preset="nips62")
     Y = encoder.fit_transform(motion)
@@ -721,7 +725,6 @@ def _demo(args: argparse.Namespace) -> int:
     Y_new, _ = model.reconstruct(X_new)
     generated = encoder.inverse_transform(Y_new)
 
-    paths = {name: out / name for name in ("walk.gpdm", "generated.bvh", "walk.gif", "latent.png")}
     save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})
     files.write_poses(paths["generated.bvh"], Y_new, encoder)
     plots.animate([motion, generated], paths["walk.gif"], titles=["training", "generated"])
