@@ -553,9 +553,16 @@ def test_fill_from_python_and_from_the_command_agree(work, capsys):
     filled = saved.model.fill_missing(
         np.where(lost[:, None], np.nan, Y), lost, encoder=saved.encoder
     )
-    from_cli = np.loadtxt(work / "same.csv", delimiter=",", skiprows=1)
-    np.testing.assert_allclose(filled, from_cli, rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(filled[9, 3:], Y[9, 3:])  # only frame 9's velocity moved
+    # the command then puts the root where the input has it outside the gap
+    walk = gpdm.mocap.load_bvh(work / "walk.bvh")
+    decoded = saved.encoder.inverse_transform(filled, start=_root(walk)[0])
+    pinned = saved.encoder.transform(saved.encoder.pin_root(decoded, walk, lost))
+    from_cli = np.loadtxt(work / "same.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(pinned, from_cli, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(from_cli[:, 3:], filled[:, 3:], rtol=1e-9, atol=1e-9)
+    gap = slice(9, 16)  # the gap's root steps end where the walk is after it
+    np.testing.assert_allclose(from_cli[gap, :3].sum(axis=0), Y[gap, :3].sum(axis=0), atol=1e-9)
 
 
 def _root(motion) -> np.ndarray:
@@ -586,8 +593,11 @@ def test_fill_a_motion_treats_the_frame_before_the_gap_as_missing(work, capsys):
     # the frame before the gap keeps its observed joint angles; the gap's are estimated
     np.testing.assert_allclose(filled.frames[9, joints], walk.frames[9, joints], atol=1e-4)
     assert not np.allclose(filled.frames[12, joints], walk.frames[12, joints], atol=1e-2)
-    # the root is where it was up to the gap
-    np.testing.assert_allclose(_root(filled)[:10], _root(walk)[:10], atol=1e-4)
+    # the root is where it was outside the gap, and the filled path joins it at both ends
+    outside = np.r_[0:10, 16:FRAMES]
+    np.testing.assert_allclose(_root(filled)[outside], _root(walk)[outside], atol=1e-4)
+    step = np.abs(np.diff(_root(walk), axis=0)).max()
+    assert np.abs(np.diff(_root(filled)[9:17], axis=0)).max() < 3 * step
 
 
 def test_fill_from_frame_0_keeps_the_observed_frames_in_place(work, capsys):

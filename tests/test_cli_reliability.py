@@ -314,8 +314,18 @@ def test_amc_and_its_asf_are_replaced_together(work, capsys, tmp_path):
         lambda m: m.sample(m.X_[0][-1], 100_000, 2),
         lambda m: m.optimize_trajectory(x_start=m.X_[0][-1], n_steps=10**7),
         lambda m: m.forecast(m.Y_[0] + m.mean_, 10**12),
+        lambda m: m.forecast(m.Y_[0] + m.mean_, 2000, optimize=True),
+        lambda m: m.forecast(np.tile(m.Y_[0] + m.mean_, (50, 1)), 1),
     ],
-    ids=["simulate", "reconstruct", "sample", "optimize_trajectory", "forecast"],
+    ids=[
+        "simulate",
+        "reconstruct",
+        "sample",
+        "optimize_trajectory",
+        "forecast",
+        "forecast-optimized",
+        "forecast-long-observed",
+    ],
 )
 def test_library_sizes_are_checked_before_any_allocation(work, monkeypatch, call):
     monkeypatch.setenv("GPDM_MEMORY_LIMIT", str(10**8))
@@ -434,6 +444,26 @@ def test_every_generated_type_reads_back_in_every_motion_command(work, capsys, t
     if suffix in (".bvh", ".amc"):
         rate = 30.0 if suffix == ".amc" else 60.0
         assert load_file(tmp_path / "r.gpdm").metadata["encoder"]["fps"] == rate
+
+
+def test_a_bvh_written_from_an_amc_model_is_read_on_the_model_skeleton(work, capsys, tmp_path):
+    """The BVH that ``generate`` writes from an AMC-trained model (axis rotations, a dof-less
+    joint: its skeleton is the BVH form of the model's) gives the answers its AMC twin gives."""
+    model = work / "t.gpdm"
+    for suffix in (".bvh", ".amc"):
+        out = tmp_path / f"g{suffix}"
+        assert _run(capsys, work, "generate", model, "--steps", "12", "-o", out)[0] == 0
+    asf = ["--asf", tmp_path / "g.asf"]
+    for name, asks in (("forecast", ["--horizon", "3"]), ("fill", ["--missing", "4:6"])):
+        for suffix, extra in ((".bvh", []), (".amc", asf)):
+            argv = [name, model, tmp_path / f"g{suffix}", *extra, *asks]
+            status, _, err = _run(capsys, work, *argv, "-o", tmp_path / f"{name}{suffix}.csv")
+            assert status == 0, (name, suffix, err)
+        bvh, amc = (
+            np.loadtxt(tmp_path / f"{name}{s}.csv", delimiter=",", skiprows=1)
+            for s in (".bvh", ".amc")
+        )
+        np.testing.assert_allclose(bvh, amc, rtol=0, atol=1e-4 * np.abs(amc).max())
 
 
 # ----------------------------------------------------------------- interrupts

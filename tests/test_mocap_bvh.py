@@ -8,6 +8,7 @@ import pytest
 from gpdm.mocap import (
     MocapFormatError,
     format_bvh,
+    from_bvh_motion,
     load_amc,
     load_bvh,
     save_bvh,
@@ -54,6 +55,44 @@ def test_bvh_round_trip_is_exact(tmp_path):
     assert back.channels == m.channels
     np.testing.assert_array_equal(back.frames, m.frames)
     assert format_bvh(back) == (tmp_path / "a.bvh").read_text()
+
+
+def _reordered(motion, channels):
+    return motion.frames[:, [motion.channels.index(c) for c in channels]]
+
+
+def test_from_bvh_motion_inverts_to_bvh_motion(cmu, tmp_path):
+    """A BVH written from an ASF motion reads back onto the ASF skeleton with its own numbers:
+    axis rotations, folded dof-less joints, 1- and 2-dof joints and the root offset undone."""
+    for m in (
+        load_amc(DATA / "tiny.asf", DATA / "tiny.amc"),
+        load_amc(cmu / "07" / "07.asf", cmu / "07" / "07_01.amc"),
+    ):
+        save_bvh(tmp_path / "m.bvh", m)
+        written = load_bvh(tmp_path / "m.bvh")
+        assert set(written.channels) != set(m.channels) or not np.allclose(
+            _reordered(written, m.channels), m.frames
+        )
+        reference = dict(zip(m.channels, m.frames.mean(axis=0)))
+        back = from_bvh_motion(written, m.skeleton, reference)
+        assert back.skeleton is m.skeleton and set(back.channels) == set(m.channels)
+        np.testing.assert_allclose(_reordered(back, m.channels), m.frames, rtol=0, atol=1e-5)
+
+
+def test_from_bvh_motion_leaves_other_motions_and_takes_angles_near_the_reference(tmp_path):
+    m = load_amc(DATA / "tiny.asf", DATA / "tiny.amc")
+    assert from_bvh_motion(m, m.skeleton) is m  # already on the skeleton
+    walk = synthetic_walk(20)
+    assert from_bvh_motion(walk, m.skeleton) is walk  # another skeleton
+    save_bvh(tmp_path / "m.bvh", m)
+    written = load_bvh(tmp_path / "m.bvh")
+    plain = from_bvh_motion(written, m.skeleton)
+    shifted = {c: 360.0 if ".r" in c else 0.0 for c in m.channels}
+    turned = from_bvh_motion(written, m.skeleton, shifted)
+    axis_joints = [j.name for j in m.skeleton.joints if np.any(j.axis) and j.dofs]
+    for c in (c for c in m.channels if c.split(".")[0] in axis_joints and ".r" in c):
+        a, b = plain.column(c), turned.column(c)
+        assert np.all(np.abs(b - 360.0) <= 180.0) and np.allclose((b - a) % 360.0, 0.0)
 
 
 def test_bvh_text_layout():

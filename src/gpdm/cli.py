@@ -151,6 +151,7 @@ def _model_input(path: str, asf: str | None, saved) -> ModelInput:
         )
     if source.motion is None:
         return ModelInput(source, step, _check_width(source.Y[::step], saved, path))
+    source = Source(source.path, motion=saved.encoder.on_training_skeleton(source.motion))
     _check_channels(source.motion, saved, path)
     return ModelInput(source, step, saved.encoder.transform(source.motion[::step]))
 
@@ -198,12 +199,16 @@ def _check_width(Y: np.ndarray, saved, path: str) -> np.ndarray:
     return Y
 
 
-def _model_rows(saved, given: ModelInput, Y: np.ndarray, start) -> np.ndarray:
+def _model_rows(saved, given: ModelInput, Y: np.ndarray, start, observed=None) -> np.ndarray:
     """Poses ``Y`` at the model's rate as rows like `ModelInput.frames`: decoded motion frames
-    (the root integrated from ``start``) in the input's channel order, or the poses."""
+    (the root integrated from ``start``; for a fill, the root where the input has it outside
+    the gaps ``observed (T,)``, `PoseEncoder.pin_root`) in the input's channel order, or the
+    poses."""
     if given.source.motion is None:
         return Y
     motion = saved.encoder.inverse_transform(Y, start=start)
+    if observed is not None:
+        motion = saved.encoder.pin_root(motion, given.at_model_rate().motion, observed)
     return motion.frames[:, [motion.channels.index(c) for c in given.source.motion.channels]]
 
 
@@ -541,17 +546,14 @@ def _fill(args: argparse.Namespace) -> int:
     mask = lost[::step]
     filled = np.asarray(saved.model.fill_missing(given.Y, mask, encoder=saved.encoder))
     start = _root_start(given.at_model_rate(), saved.encoder, filled, mask)
-    if step == 1:
-        written = _write(args.output, filled, saved, start=start)
-    else:
-        rows = given.frames.copy()
-        at = np.flatnonzero(mask) * step
-        rows[at] = _model_rows(saved, given, filled, start)[mask]
-        known = ~lost
-        known[at] = True
-        times = np.flatnonzero(known)
-        rows = _interpolated(times, rows[known], np.arange(T))
-        written = _write_input_rate(args.output, saved, given, rows, skip=0)
+    decoded = _model_rows(saved, given, filled, start, observed=mask)
+    rows = given.frames.copy()
+    at = np.flatnonzero(mask) * step
+    rows[at] = decoded[mask]
+    known = ~lost
+    known[at] = True
+    rows = _interpolated(np.flatnonzero(known), rows[known], np.arange(T))
+    written = _write_input_rate(args.output, saved, given, rows, skip=0)
     before = (mask if saved.encoder is None else saved.encoder.missing_frames(mask)) & ~mask
     if step > 1:
         extra = (

@@ -575,8 +575,11 @@ class GPDM:
         state = self._dynamic_state("forecast")
         Yc, mask = self._new_sequence(state, Y_observed, missing, "Y_observed")
         horizon = check_count(horizon, "horizon")
-        extra = trajectory_bytes(len(Yc) + horizon, state) if optimize else 0
-        check_size(horizon, 16 * (state.n_channels + state.latent_dim) + extra, "horizon")
+        check_size(horizon, 16 * (state.n_channels + state.latent_dim), "horizon")
+        check_size(len(Yc), trajectory_bytes(len(Yc), state), "Y_observed")  # its latents
+        if optimize:  # the observed and predicted points optimised together
+            n = len(Yc) + horizon
+            check_size(n, trajectory_bytes(n, state), "horizon (with the observed frames)")
         max_iter = check_count(max_iter, "max_iter")
         infer.check_likelihood(likelihood)
         return infer.forecast(state, Yc, mask, horizon, bool(optimize), likelihood, max_iter)

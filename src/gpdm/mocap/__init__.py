@@ -6,7 +6,7 @@ docstrings of `gpdm.mocap.skeleton`.
 
 from .amc import CMU_FPS, format_amc, load_amc, read_amc, save_amc
 from .asf import format_asf, load_asf, save_asf
-from .bvh import format_bvh, load_bvh, save_bvh, to_bvh_motion
+from .bvh import format_bvh, from_bvh_motion, load_bvh, save_bvh, to_bvh_motion
 from .encode import PRESETS, ROOT_ROTATIONS, PoseEncoder
 from .layout import CMU_CHANNELS, WANG50_CHANNELS
 from .motion import Motion
@@ -29,6 +29,7 @@ __all__ = [
     "format_asf",
     "format_bvh",
     "forward_kinematics",
+    "from_bvh_motion",
     "load_amc",
     "load_asf",
     "load_bvh",

@@ -14,6 +14,7 @@ children's offsets. The joint positions stay the same (see the tests).
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -215,6 +216,71 @@ def to_bvh_motion(motion: Motion) -> Motion:
     bvh_skeleton = Skeleton(tuple(joints), name=skel.name, units=skel.units)
     frames = np.column_stack(values) if values else np.zeros((len(motion), 0))
     return Motion(frames, bvh_skeleton.channels, motion.fps, bvh_skeleton)
+
+
+def _same_form(a: Skeleton, b: Skeleton) -> bool:
+    """Whether ``a`` and ``b`` have the same joints in any order: names, parents, dofs (as
+    sets), axes and offsets (to the 1e-6 of written numbers)."""
+
+    def close(u, v) -> bool:
+        return np.allclose(u, v, rtol=1e-6, atol=1e-6 * (1.0 + np.abs(v).max()))
+
+    def parent(skel: Skeleton, joint: Joint) -> str | None:
+        return skel.joints[joint.parent].name if joint.parent >= 0 else None
+
+    joints = {j.name: j for j in b.joints}
+    return len(a.joints) == len(b.joints) and all(
+        (k := joints.get(j.name)) is not None
+        and parent(a, j) == parent(b, k)
+        and set(j.dofs) == set(k.dofs)
+        and close(j.axis, k.axis)
+        and close(j.offset, k.offset)
+        and (j.end is None) == (k.end is None)
+        for j in a.joints
+    )
+
+
+def from_bvh_motion(
+    motion: Motion, skeleton: Skeleton, reference: dict[str, float] | None = None
+) -> Motion:
+    """``motion`` on ``skeleton`` when its own skeleton is ``skeleton``'s BVH form, the inverse
+    of `to_bvh_motion` (what reading back a BVH that gpdm wrote from an ASF motion gives).
+
+    Each axis-rotated joint's angles are recovered from ``C⁻¹ M C`` in its own rotation order,
+    each within 180° of ``reference[channel]`` (default 0); the root's offset comes out of its
+    position channels; folded dof-less joints are restored. A motion that is not on the BVH
+    form of ``skeleton`` (or already on ``skeleton``) comes back unchanged.
+    """
+    empty = Motion(np.zeros((1, len(skeleton.channels))), skeleton.channels, 1.0, skeleton)
+    bvh_skeleton = to_bvh_motion(empty).skeleton
+    if _same_form(motion.skeleton, skeleton) or not _same_form(motion.skeleton, bvh_skeleton):
+        return motion
+    from scipy.spatial.transform import Rotation  # on first use (0.5 s to import)
+
+    reference = reference or {}
+    root_offset = {d: skeleton.root.offset[a] for a, d in enumerate(TRANSLATIONS)}
+    columns = []
+    for i, joint in enumerate(skeleton.joints):
+        if not joint.dofs:
+            continue
+        written = motion.skeleton.joints[motion.skeleton.index(joint.name)]
+        got = {d: motion.column(f"{joint.name}.{d}") for d in written.dofs}
+        if i == 0:
+            got = {d: v - root_offset[d] if d in TRANSLATIONS else v for d, v in got.items()}
+        if not _is_native(joint):
+            c = joint.rest_rotation
+            local = euler_matrix("ZYX", np.column_stack([got[f"r{a}"] for a in "zyx"]))
+            order = joint.rotation_order
+            full = order + "".join(a for a in "XYZ" if a not in order)
+            with warnings.catch_warnings():  # at gimbal lock any split composes the same
+                warnings.filterwarnings("ignore", "Gimbal lock", UserWarning)
+                angles = Rotation.from_matrix(c.T @ local @ c).as_euler(full, degrees=True)
+            for k, a in enumerate(order):
+                name = f"{joint.name}.r{a.lower()}"
+                centre = reference.get(name, 0.0)
+                got[f"r{a.lower()}"] = centre + (angles[:, k] - centre + 180.0) % 360.0 - 180.0
+        columns.extend(got[d] for d in joint.dofs)
+    return Motion(np.column_stack(columns), skeleton.channels, motion.fps, skeleton)
 
 
 def format_bvh(motion: Motion) -> str:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from .bvh import from_bvh_motion
 from .layout import CMU_CHANNELS, WANG50_CHANNELS
 from .motion import Motion
 from .skeleton import TRANSLATIONS
@@ -180,8 +181,18 @@ class PoseEncoder:
         if not hasattr(self, "channels_"):
             raise InputError("this PoseEncoder is not fitted yet; call fit or fit_transform first")
 
+    def on_training_skeleton(self, motion: Motion) -> Motion:
+        """``motion`` on the training motion's skeleton: a motion on its BVH form (a BVH that
+        gpdm wrote from an ASF-based model) is converted back (`gpdm.mocap.bvh.from_bvh_motion`,
+        angles taken nearest the training means), any other comes back as it is."""
+        self._check_fitted()
+        reference = dict(zip(self._template.channels, getattr(self, "mean_", ())))
+        return from_bvh_motion(motion, self._template.skeleton, reference)
+
     def _ordered(self, motion: Motion) -> np.ndarray:
-        """``motion.frames`` with columns in the training motion's channel order."""
+        """``motion.frames`` (on the training skeleton, `on_training_skeleton`) with columns in
+        the training motion's channel order."""
+        motion = self.on_training_skeleton(motion)
         template = self._template.channels
         if set(motion.channels) != set(template):
             raise InputError(f"expected a motion with the training channels {list(template)}")
@@ -261,6 +272,22 @@ class PoseEncoder:
         kept = np.setdiff1d(np.arange(out.shape[1]), self.velocity_columns_)
         out[np.ix_(before, kept)] = np.asarray(Y, dtype=np.float64)[np.ix_(before, kept)]
         return out
+
+    def pin_root(self, decoded: Motion, observed: Motion, lost: np.ndarray) -> Motion:
+        """``decoded``, a fill of ``observed`` whose frames ``lost (T,)`` were unknown, with its
+        root positions put where ``observed`` has them: the observed frames' exactly, and in
+        each gap the decoding's drift from them interpolated in time. (Filled root velocities
+        integrate to wherever they end, not in general to the next observed frame, and encoded
+        poses hold velocities only, so the place is mended here, on the motions.)"""
+        self._check_fitted()
+        lost = np.asarray(lost, dtype=bool)
+        frames = decoded.frames.copy()
+        times = np.arange(len(lost))
+        for name in (self.channels_[k] for k in self.velocity_columns_):
+            c, seen = decoded.channels.index(name), observed.column(name)[~lost]
+            frames[lost, c] -= np.interp(times[lost], times[~lost], frames[~lost, c] - seen)
+            frames[~lost, c] = seen
+        return Motion(frames, decoded.channels, decoded.fps, decoded.skeleton)
 
     def fit_transform(self, motions: Motion | list[Motion]) -> np.ndarray | list[np.ndarray]:
         """`fit`, then `transform`."""
