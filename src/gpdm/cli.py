@@ -409,6 +409,7 @@ def _fit(args: argparse.Namespace) -> int:
         balance=args.balance,
         fix_dynamics=args.fix_dynamics,
         hyper_bounds=args.bounds,
+        inducing=args.inducing,
     )
     save_model(out, model.state_, encoder, channels, extra={"subsample": args.subsample})
     print(report.fit_summary(model, Ys, seconds))
@@ -853,6 +854,13 @@ def _add_fit(sub) -> None:
         metavar="LOW:HIGH",
         help="box for the learned hyperparameters (default 1e-6:1e6; 1e-6:1e4 with "
         "--balance auto fills long gaps best, see docs/missing.md)",
+    )
+    p.add_argument(
+        "--inducing",
+        type=_count(1),
+        metavar="M",
+        help="a sparse model with M inducing points per GP: time linear in the frames, for "
+        "long or many motions (default: the exact model; see docs/sparse.md)",
     )
     p.add_argument("--max-iter", type=int, default=300, metavar="N", help="L-BFGS iterations")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of random choices")

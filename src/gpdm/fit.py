@@ -35,7 +35,7 @@ from .errors import InputError
 from .init import gaps, interpolate_in_time, pca_latents, random_latents
 from .kernels import map_gram
 from .linalg import CholeskyError, JitterWarning, logdet_inverse
-from .objective import Structure, neg_log_posterior_parts, structure
+from .objective import Structure, dynamics_data, neg_log_posterior_parts, structure
 from .optimize import Evaluations, guarded, lbfgs
 from .progress import ProgressBar
 from .settings import Settings
@@ -52,6 +52,8 @@ class Packing:
         free_alpha: α is learned (False: held at its given value).
         free_beta: which of (β1, β2, β3) are learned (β1 held: TPAMI's two-parameter k_Y).
         free_w: ``ln w`` is part of θ (``w_update="gradient"``).
+        inducing: the shapes of a sparse model's inducing inputs ``(U_Y, U_X)`` (``U_X``
+            ``(0, 0)`` without dynamics), learned with X; empty for the exact model.
     """
 
     n_frames: int
@@ -61,24 +63,27 @@ class Packing:
     free_alpha: bool
     free_beta: tuple[bool, bool, bool]
     free_w: bool
+    inducing: tuple[tuple[int, int], ...] = ()
 
-    def sizes(self) -> tuple[int, int, int, int]:
+    def sizes(self) -> tuple[int, int, int, int, int]:
         return (
             self.n_frames * self.latent_dim,
+            sum(m * w for m, w in self.inducing),
             self.n_alpha if self.free_alpha else 0,
             sum(self.free_beta),
             self.n_channels if self.free_w else 0,
         )
 
     def bounds(self, low: float, high: float) -> list[tuple[float | None, float | None]]:
-        """L-BFGS-B bounds: ``[ln low, ln high]`` on the free ln α, ln β; X and ln w free."""
-        nX, na, nb, nw = self.sizes()
+        """L-BFGS-B bounds: ``[ln low, ln high]`` on the free ln α, ln β; X, U and ln w free."""
+        nX, nU, na, nb, nw = self.sizes()
         box = (math.log(low), math.log(high))
-        return [(None, None)] * nX + [box] * (na + nb) + [(None, None)] * nw
+        return [(None, None)] * (nX + nU) + [box] * (na + nb) + [(None, None)] * nw
 
-    def pack(self, X, alpha, beta, w) -> np.ndarray:
+    def pack(self, X, alpha, beta, w, inducing=None) -> np.ndarray:
         """``θ`` from full parameter values."""
         parts = [np.ravel(X)]
+        parts += [np.ravel(u) for u in inducing or () if u is not None]
         if self.free_alpha:
             parts.append(np.log(alpha))
         parts.append(np.log(np.asarray(beta)[list(self.free_beta)]))
@@ -87,10 +92,18 @@ class Packing:
         return np.concatenate(parts)
 
     def unpack(self, theta, alpha, beta, w):
-        """Full ``(X, α, β, w)`` from θ; the given ``alpha, beta, w`` fill the fixed slots."""
-        nX, na, nb, nw = self.sizes()
+        """Full ``(X, α, β, w, inducing)`` from θ; the given ``alpha, beta, w`` fill the fixed
+        slots; ``inducing`` is None for the exact model."""
+        nX, _, na, nb, nw = self.sizes()
         X = theta[:nX].reshape(self.n_frames, self.latent_dim)
         i = nX
+        inducing = None
+        if self.inducing:
+            inducing = []
+            for m, width in self.inducing:
+                inducing.append(theta[i : i + m * width].reshape(m, width) if m else None)
+                i += m * width
+            inducing = tuple(inducing)
         if self.free_alpha:
             alpha = jnp.exp(theta[i : i + na])
             i += na
@@ -100,11 +113,12 @@ class Packing:
             beta = beta.at[np.flatnonzero(self.free_beta)].set(jnp.exp(log_b))
         if self.free_w:
             w = jnp.exp(theta[i : i + nw])
-        return X, alpha, beta, w
+        return X, alpha, beta, w, inducing
 
 
 def _packed(theta, alpha, beta, w, Y, s: Structure, p: Packing):
-    parts = neg_log_posterior_parts(*p.unpack(theta, alpha, beta, w), Y, s)
+    X, alpha, beta, w, inducing = p.unpack(theta, alpha, beta, w)
+    parts = neg_log_posterior_parts(X, alpha, beta, w, Y, s, inducing)
     return parts["total"], parts["jitter"]
 
 
@@ -134,6 +148,7 @@ class FitResult:
     converged: bool = False
     message: str = ""
     max_jitter: float = 0.0
+    inducing: tuple[np.ndarray, np.ndarray | None] | None = None
 
 
 def fit_map(
@@ -153,6 +168,7 @@ def fit_map(
     gtol: float = 1e-6,
     hyper_bounds: tuple[float, float] = (1e-6, 1e6),
     callback: Callable[[int, float], object] | None = None,
+    inducing0: tuple[np.ndarray, np.ndarray | None] | None = None,
 ) -> FitResult:
     """Minimise the negative log posterior from ``(X0, α0, β0, w0)``.
 
@@ -174,13 +190,18 @@ def fit_map(
             well conditioned.
         callback: called as ``callback(iteration, value)`` after every iteration; returning
             True stops the fit.
+        inducing0: a sparse model's initial inducing inputs ``(U_Y, U_X or None)``, learned
+            with X (`gpdm.sparse`); None for the exact model.
 
     Returns:
         A :class:`FitResult`.
     """
     check_choice(w_update, ("gradient", "closed_form", "fixed"), "w_update")
     N, d = X0.shape
-    p = Packing(N, d, Y.shape[1], len(alpha0), free_alpha, tuple(free_beta), w_update == "gradient")
+    shapes = () if inducing0 is None else tuple((0, 0) if u is None else u.shape for u in inducing0)
+    p = Packing(
+        N, d, Y.shape[1], len(alpha0), free_alpha, tuple(free_beta), w_update == "gradient", shapes
+    )
     consts = [jnp.asarray(alpha0), jnp.asarray(beta0), jnp.asarray(w0)]
     Yj = jnp.asarray(Y)
     seen = Evaluations()
@@ -197,7 +218,7 @@ def fit_map(
             stopped = True
             raise StopIteration
 
-    theta = p.pack(X0, alpha0, beta0, w0)
+    theta = p.pack(X0, alpha0, beta0, w0, inducing0)
     fun = guarded(value_and_grad, theta.shape, seen)
     bounds = p.bounds(*hyper_bounds)  # L-BFGS-B clips the start into the box
     if not math.isfinite(float(value_and_grad(jnp.asarray(theta))[0][0])):
@@ -210,7 +231,7 @@ def fit_map(
     alternate = w_update == "closed_form"
     while len(history) < max_iter and not stopped:
         if alternate:
-            X, _, beta, _ = p.unpack(jnp.asarray(theta), *consts)
+            X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts)
             consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
         budget = max_iter - len(history)
         if alternate:
@@ -223,7 +244,10 @@ def fit_map(
         converged = bool(res.success)
         if not alternate or res.nit == 0 or (converged and res.nit <= 1):
             break
-    X, alpha, beta, w = (np.asarray(a, dtype=np.float64) for a in p.unpack(theta, *consts))
+    X, alpha, beta, w, inducing = p.unpack(theta, *consts)
+    X, alpha, beta, w = (np.asarray(a, dtype=np.float64) for a in (X, alpha, beta, w))
+    if inducing is not None:
+        inducing = tuple(None if u is None else np.asarray(u, dtype=np.float64) for u in inducing)
     if stopped:
         message, converged = "stopped by the callback", False
     elif not converged and len(history) >= max_iter:
@@ -240,6 +264,7 @@ def fit_map(
         converged=converged,
         message=message,
         max_jitter=seen.max_jitter,
+        inducing=inducing,
     )
 
 
@@ -298,6 +323,7 @@ def learn(
             "their scale w_k grows without bound. Drop them or set w_prior_variance"
         )
     X0 = initial_latents(settings, Y_all, lengths, masks, X_init)
+    check_inducing(settings.inducing, s)
     scale = data_scale(Y_all[observed]) if resolved.standardize else 1.0
     Y_fit = Y_all[s.observed_index()] / scale  # the observed poses the optimiser sees
     alpha0, beta0, w0 = resolved.alpha0, resolved.beta0, np.ones(D)
@@ -332,6 +358,7 @@ def learn(
         X0, alpha0, beta0, w0 = em.X_mode, em.alpha, em.beta, em.w
         free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
 
+    inducing0 = None if settings.inducing is None else initial_inducing(X0, s, settings.inducing)
     # the optimiser works on Y / scale; what it reports is shifted back to the data's units
     shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
     bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
@@ -352,6 +379,7 @@ def learn(
             gtol=settings.gtol,
             hyper_bounds=settings.hyper_bounds,
             callback=_reporting(shift, bar, callback),
+            inducing0=inducing0,
         )
     finally:
         if bar is not None:
@@ -379,8 +407,37 @@ def learn(
     Xs = np.split(result.X, np.cumsum(lengths)[:-1])
     w = result.w / scale
     return FittedState.build(
-        settings, Yc, Xs, result.alpha, result.beta, w, mean, masks, info, scale
+        settings, Yc, Xs, result.alpha, result.beta, w, mean, masks, info, scale, result.inducing
     )
+
+
+def check_inducing(M: int | None, s: Structure) -> None:
+    """A sparse model's ``M`` inducing inputs must not outnumber its GPs' training inputs."""
+    if M is None:
+        return
+    counts = {"observed frames": len(s.observed_index())}
+    if s.kernel is not None:
+        counts["dynamics pairs"] = len(s.dynamics_index()[1])
+    for what, n in counts.items():
+        if M > n:
+            raise InputError(
+                f"inducing={M}: expected at most as many inducing points as the data's {n} "
+                f"{what}; use fewer, or inducing=None for the exact model (cheaper at this size)"
+            )
+
+
+def initial_inducing(X: np.ndarray, s: Structure, M: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """The starting inducing inputs of a sparse model: ``M`` of the map's inputs (the observed
+    frames' latent points ``X (N, d)``) and ``M`` of the dynamics inputs, evenly spaced along
+    the concatenated sequences, so that they follow the trajectories."""
+
+    def spaced(rows: np.ndarray) -> np.ndarray:
+        return rows[np.linspace(0, len(rows) - 1, M).round().astype(int)].copy()
+
+    U_Y = spaced(X[s.observed_index()])
+    if s.kernel is None:
+        return U_Y, None
+    return U_Y, spaced(np.asarray(dynamics_data(jnp.asarray(X), s)[0]))
 
 
 def data_scale(Y_obs: np.ndarray) -> float:
@@ -443,8 +500,11 @@ def _first_stage(settings, Ys, masks, X_init, progress, callback) -> FittedState
     if min(len(a) for a in sub) < settings.order + 1 or n_obs <= settings.latent_dim:
         return None
     sub_init = None if X_init is None else [np.asarray(x)[::2] for x in X_init]
+    pairs = sum(len(a) - settings.order for a in sub)
+    M = settings.inducing
+    sparse_first = M is not None and M <= min(n_obs, pairs if settings.dynamics else n_obs)
     return learn(
-        settings.replace(two_stage_gaps=False),
+        settings.replace(two_stage_gaps=False, inducing=M if sparse_first else None),
         sub,
         sub_masks,
         X_init=sub_init,

@@ -175,8 +175,9 @@ def infer_latents(
     observed = None if mask is None else tuple(int(i) for i in np.flatnonzero(~mask))
     Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
     if X0 is None:
-        Y_train = np.concatenate(state.Y)[state.structure.observed_index()]
-        X_seen = nearest_latents(Yc, mask, Y_train, np.asarray(p.map.inputs), state.w)
+        seen = state.structure.observed_index()
+        Y_train, X_train = np.concatenate(state.Y)[seen], np.concatenate(state.X)[seen]
+        X_seen = nearest_latents(Yc, mask, Y_train, X_train, state.w)
         X_seen = minimize_points(
             lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
         ).X

@@ -15,12 +15,16 @@ A model file (``.gpdm`` by convention) is a zip archive of
   training poses ``(T_i, D)``), ``X/<i>`` (their latent points ``(T_i, d)``), ``missing/<i>``
   (``(T_i,)`` masks, only when the model has them) and, with an encoder, ``encoder/mean``
   (training mean of every motion channel), ``encoder/start`` (``(n, 3)`` root starts) and, for
-  ``root_rotation="rotvec"``, ``encoder/root_reference`` (``(3,)`` mean root orientation).
+  ``root_rotation="rotvec"``, ``encoder/root_reference`` (``(3,)`` mean root orientation);
+  a sparse model (setting ``inducing = M``) adds its inducing inputs ``inducing/map``
+  ``(M, d)`` and, with dynamics, ``inducing/dynamics`` ``(M, order·d)``.
 
 Format versions: 1 is the original; 2 adds the encoder's ``"root_rotation"`` and
 ``encoder/root_reference``; 3 stores every setting of `gpdm.settings.Settings` (the learning,
 its bounds, initialisation and tolerances; 1 and 2 kept only the model settings of their
-time). Files are written in version 3. Versions 1 and 2 still load: their missing settings
+time); 4 adds the setting ``inducing`` and the inducing inputs of a sparse model (`gpdm.sparse`).
+Files are written in version 4; a reader of version 3 or older refuses them with a request to
+upgrade. Versions 1 to 3 still load (as exact models): their missing settings
 take today's defaults and their learning follows from their ``balance`` and ``fix_dynamics``
 (`Settings.from_json`); a version-1 file's encoder is ``"euler"``.
 
@@ -83,7 +87,7 @@ from .validate import as_masks, check_choice
 from .version import __version__
 
 FORMAT = "gpdm-model"
-FORMAT_VERSION = 3  # the version written, and the newest read (module docstring)
+FORMAT_VERSION = 4  # the version written, and the newest read (module docstring)
 METADATA = "gpdm.json"
 
 
@@ -180,6 +184,9 @@ def save_model(
         arrays[f"X/{i}"] = X
     for i, mask in enumerate(state.missing or ()):
         arrays[f"missing/{i}"] = mask
+    for name, U in zip(INDUCING, state.inducing or ()):
+        if U is not None:
+            arrays[name] = U
     encoder_meta = None
     if encoder is not None:
         template = _template(encoder)
@@ -500,6 +507,9 @@ def _open_metadata(reader: _Reader) -> dict:
     return metadata
 
 
+#: the entries of a sparse model's inducing inputs: the map's and the dynamics'
+INDUCING = ("inducing/map", "inducing/dynamics")
+
 #: the fields of the metadata, in the order `save_model` writes them
 FIELDS = (
     "format",
@@ -709,15 +719,31 @@ def _read_arrays(reader: _Reader, settings: Settings, meta: dict, D: int, d: int
     mean = _values(reader, "mean", (D,), f"{D} finite channel means", ("channel",))
     what = "finite objective values, one per iteration"
     history = _values(reader, "history", (None,), what, ("iteration",))
-    return Y, X, masks, alpha, beta, w, mean, history
+    inducing = None
+    if settings.inducing is not None:
+        M = settings.inducing
+        widths = {INDUCING[0]: d, INDUCING[1]: None if kernel is None else kernel.order * d}
+        inducing = tuple(
+            None
+            if width is None
+            else _values(
+                reader, name, (M, width), f"{M} finite inducing inputs", ("point", "coordinate")
+            )
+            for name, width in widths.items()
+        )
+    return Y, X, masks, alpha, beta, w, mean, history, inducing
 
 
-def _check_entries(reader: _Reader, meta: dict, encoder: PoseEncoder | None) -> None:
+def _check_entries(
+    reader: _Reader, meta: dict, encoder: PoseEncoder | None, settings: Settings
+) -> None:
     """The archive holds the entries the metadata lists, each once, and no others."""
     n_seq = meta["sequences"]
     kinds = ("Y", "X", "missing") if meta["has_missing"] else ("Y", "X")
     expected = {METADATA} | {f"{n}.npy" for n in ("alpha", "beta", "w", "mean", "history")}
     expected |= {f"{kind}/{i}.npy" for kind in kinds for i in range(n_seq)}
+    if settings.inducing is not None:
+        expected |= {f"{n}.npy" for n in INDUCING[: 1 if settings.kernel is None else 2]}
     if encoder is not None:
         expected |= {"encoder/mean.npy", "encoder/start.npy"}
         if encoder.root_reference_ is not None:
@@ -730,7 +756,8 @@ def _check_entries(reader: _Reader, meta: dict, encoder: PoseEncoder | None) -> 
         if name not in expected:
             raise reader.error(
                 f'it holds the entry {name!r}, which its metadata ("sequences": {n_seq}, '
-                f'"has_missing": {json.dumps(meta["has_missing"])}, "encoder") does not list'
+                f'"has_missing": {json.dumps(meta["has_missing"])}, "encoder", '
+                f'"settings.inducing") does not list'
             )
 
 
@@ -761,15 +788,15 @@ def _read(reader: _Reader) -> ModelFile:
     if encoder is not None and channels != list(encoder.channels_):
         want = f"the {D} channel names of the encoder (preset {encoder.preset!r})"
         raise reader.expected("channels", want, channels)
-    Y, X, masks, alpha, beta, w, mean, history = _read_arrays(
+    Y, X, masks, alpha, beta, w, mean, history, inducing = _read_arrays(
         reader, settings, metadata, D, d, frames
     )
     if encoder is not None:
         _check_decoding(reader, encoder, Y, masks, mean)
-    _check_entries(reader, metadata, encoder)
+    _check_entries(reader, metadata, encoder, settings)
     fit, scale = _fit_info(reader, metadata["fit"], history, metadata["format_version"])
     try:
-        state = FittedState.build(settings, Y, X, alpha, beta, w, mean, masks, fit, scale)
+        state = FittedState.build(settings, Y, X, alpha, beta, w, mean, masks, fit, scale, inducing)
     except (InputError, np.linalg.LinAlgError) as exc:
         raise reader.error(f"its model does not hold together ({exc})") from None
     return ModelFile(state, encoder, None if channels is None else tuple(channels), metadata)

@@ -132,6 +132,19 @@ class DynamicsKernel:
             K = K + sum(alpha[i + j] * (blocks1[j] @ blocks2[j].T) for j in range(b))
         return K
 
+    def diag(self, Z: jnp.ndarray, alpha: jnp.ndarray) -> jnp.ndarray:
+        """The noise-free kernel's diagonal ``k(z_i, z_i)`` ``(n,)`` at inputs ``Z (n, w)``."""
+        b = self.n_blocks
+        d = Z.shape[1] // b
+        out = jnp.zeros(Z.shape[0], dtype=Z.dtype)
+        i = 0
+        if "rbf" in self.name:
+            out, i = out + alpha[0], 1 + b
+        if "linear" in self.name:
+            blocks = [Z[:, j * d : (j + 1) * d] for j in range(b)]
+            out = out + sum(alpha[i + j] * jnp.sum(blocks[j] ** 2, axis=1) for j in range(b))
+        return out
+
     def gram(self, Z: jnp.ndarray, alpha: jnp.ndarray) -> jnp.ndarray:
         """Dynamics kernel matrix ``K_X (n, n)``, including the noise ``I / α_last``."""
         return self.cross(Z, Z, alpha) + jnp.eye(Z.shape[0]) / alpha[-1]

@@ -67,6 +67,9 @@ class GPDM:
         order: 1 or 2 (Eq. 13; input ``[x_t, x_{t-1}]``).
         velocity: the dynamics predict ``(x_t - x_{t-1}) / dt`` (Eq. 14); dt: its time step.
         ard: for order 2, separate widths and linear scales per lag (Eq. 13).
+        inducing: None for the exact model, or ``M``: a sparse model whose map and dynamics
+            GPs each have ``M`` inducing inputs, learned with X (Titsias's variational bound,
+            `gpdm.sparse`; time ``O(N M²)``, memory ``O(N M)``; docs/sparse.md).
         learning: ``"map"`` (the NIPS paper), ``"balanced"`` (TPAMI's B-GPDM), ``"fixed"``
             (TPAMI's fixed α), or None: the one the options imply (`gpdm.settings`).
         balance: for ``"balanced"``, the factor on the dynamics term (default ``"auto"`` = D/d).
@@ -245,6 +248,10 @@ class GPDM:
     beta_ = property(lambda self: self.state_.beta, doc="map hyperparameters")
     w_ = property(lambda self: self.state_.w, doc="channel scales")
     mean_ = property(lambda self: self.state_.mean, doc="centring vector")
+    inducing_ = property(
+        lambda self: self.state_.inducing,
+        doc="a sparse model's inducing inputs (U_Y (M, d), U_X (M, order·d) or None), or None",
+    )
     missing_ = property(
         lambda self: None if self.state_.missing is None else list(self.state_.missing),
         doc="missing-frame masks per sequence, or None",

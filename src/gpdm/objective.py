@@ -31,8 +31,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import sparse
 from .errors import InputError
-from .kernels import DynamicsKernel, map_gram
+from .kernels import DynamicsKernel, map_cross, map_gram
 from .linalg import JITTER_MAX, CholeskyError, JitterWarning, gaussian_nll
 from .runtime import compute
 from .validate import (
@@ -47,6 +48,9 @@ from .validate import (
 )
 
 LN2PI = math.log(2 * math.pi)
+
+#: the inducing inputs of a sparse model: ``(U_Y (M, d), U_X (M, order·d) or None)``
+Inducing = tuple[jnp.ndarray, "jnp.ndarray | None"]
 
 
 @dataclass(frozen=True)
@@ -140,13 +144,26 @@ def latent_prior(X: jnp.ndarray, s: Structure) -> jnp.ndarray:
     return value
 
 
-def map_nll(X_obs: jnp.ndarray, beta: jnp.ndarray, w: jnp.ndarray, Y_obs: jnp.ndarray):
+def map_nll(
+    X_obs: jnp.ndarray,
+    beta: jnp.ndarray,
+    w: jnp.ndarray,
+    Y_obs: jnp.ndarray,
+    U: jnp.ndarray | None = None,
+):
     """``(L_Y, jitter)``: the map term of Eq. 5 (with Eq. 6's kernel) for the observed frames.
 
     ``L_Y = DN/2 ln 2π + D/2 ln|K_Y| + ½ tr(K_Y⁻¹ Y W² Yᵀ) - N Σ ln w_k`` with ``X_obs (N, d)``,
-    centred poses ``Y_obs (N, D)`` and channel scales ``w (D,)``.
+    centred poses ``Y_obs (N, D)`` and channel scales ``w (D,)``. With inducing inputs
+    ``U (M, d)`` the Gaussian term is replaced by its variational bound (`gpdm.sparse`).
     """
-    value, jitter = gaussian_nll(map_gram(X_obs, beta), Y_obs * w)
+    T = Y_obs * w
+    if U is None:
+        value, jitter = gaussian_nll(map_gram(X_obs, beta), T)
+    else:
+        trace = X_obs.shape[0] * beta[0]
+        K_uu, K_uf = map_cross(U, U, beta), map_cross(U, X_obs, beta)
+        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / beta[2], T)
     return value + scale_jacobian(Y_obs.shape[0], w), jitter
 
 
@@ -155,17 +172,24 @@ def scale_jacobian(n_frames: int, w: jnp.ndarray) -> jnp.ndarray:
     return -n_frames * jnp.sum(jnp.log(jnp.abs(w)))
 
 
-def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure):
+def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure, U: jnp.ndarray | None = None):
     """``(L_X, jitter)``: the dynamics term of Eqs. 8-9 (13, 14) with the start-point priors.
 
     ``L_X = d M/2 ln 2π + d/2 ln|K_X| + ½ tr(K_X⁻¹ X_out X_outᵀ) + latent_prior(X)``; without
     dynamics (the GPLVM) only `latent_prior`, a unit Gaussian on every point. Before the
-    balance factor.
+    balance factor. With inducing inputs ``U (M, order·d)`` (in the space of the dynamics
+    inputs) the Gaussian term is replaced by its variational bound (`gpdm.sparse`).
     """
     if s.kernel is None:
         return latent_prior(X, s), jnp.zeros(())
     Z, X_out = dynamics_data(X, s)
-    value, jitter = gaussian_nll(s.kernel.gram(Z, alpha), X_out)
+    if U is None:
+        value, jitter = gaussian_nll(s.kernel.gram(Z, alpha), X_out)
+    else:
+        kernel = s.kernel
+        trace = jnp.sum(kernel.diag(Z, alpha))
+        K_uu, K_uf = kernel.cross(U, U, alpha), kernel.cross(U, Z, alpha)
+        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / alpha[-1], X_out)
     return value + latent_prior(X, s), jitter
 
 
@@ -194,6 +218,7 @@ def neg_log_posterior_parts(
     w: jnp.ndarray,
     Y_obs: jnp.ndarray,
     s: Structure,
+    inducing: Inducing | None = None,
 ) -> dict[str, jnp.ndarray]:
     """The terms of ``L`` (module docstring), composed from the named equations above.
 
@@ -204,6 +229,8 @@ def neg_log_posterior_parts(
         w: channel scales ``(D,)``.
         Y_obs: centred poses of the observed frames ``(N_obs, D)``, in ``s.observed`` order.
         s: the static structure.
+        inducing: ``(U_Y (M, d), U_X (M', order·d) or None)``, the inducing inputs of the
+            map and the dynamics GP of a sparse model; None for the exact model.
 
     Returns:
         ``{"map", "w_prior", "dynamics", "hyper_prior", "total", "jitter"}`` where ``dynamics``
@@ -211,9 +238,10 @@ def neg_log_posterior_parts(
         Cholesky factorisations needed (0 normally).
     """
     X_obs = X[s.observed_index()] if s.observed is not None else X
-    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs)
+    U_Y, U_X = (None, None) if inducing is None else inducing
+    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y)
     L_w = w_prior(w, s.w_prior_variance)
-    L_dyn, jit_x = dynamics_nll(X, alpha, s)
+    L_dyn, jit_x = dynamics_nll(X, alpha, s, U_X)
     L_hyper = hyper_prior(alpha, beta)
     total = L_map + L_w + s.balance * L_dyn + L_hyper
     return {
@@ -308,8 +336,9 @@ def neg_log_posterior(
     return evaluate(Ys, Xs, alpha, beta, w, s)[0]
 
 
-def evaluate(Ys, Xs, alpha, beta, w, s: Structure) -> tuple[float, float]:
-    """``(L, jitter)`` at checked parameters: centred ``Ys`` and latents ``Xs`` per sequence.
+def evaluate(Ys, Xs, alpha, beta, w, s: Structure, inducing=None) -> tuple[float, float]:
+    """``(L, jitter)`` at checked parameters: centred ``Ys`` and latents ``Xs`` per sequence
+    (and the ``inducing`` inputs of a sparse model, `neg_log_posterior_parts`).
 
     Raises `InputError` for shapes or values that do not fit ``s``, `CholeskyError` when the
     kernel matrices cannot be factorised, and warns (`JitterWarning`) when jitter was needed.
@@ -335,7 +364,7 @@ def evaluate(Ys, Xs, alpha, beta, w, s: Structure) -> tuple[float, float]:
     if w.shape != (D,) or not np.all(np.isfinite(w)) or np.any(w == 0):
         raise InputError(f"w: expected {D} finite non-zero channel scales, got shape {w.shape}")
     Y = np.concatenate(Ys)[s.observed_index()]
-    out = parts_jit(np.concatenate(Xs), alpha, beta, w, Y, s)
+    out = parts_jit(np.concatenate(Xs), alpha, beta, w, Y, s, inducing)
     value, jitter = float(out["total"]), float(out["jitter"])
     if not np.isfinite(value):
         raise CholeskyError(

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import sparse
 from .kernels import map_cross, map_gram
 from .linalg import CholeskyError, JitterWarning, gaussian_nll, logdet_inverse
 from .objective import Structure, dynamics_data
@@ -52,9 +53,9 @@ class GPCache(NamedTuple):
     """A GP regression with its training kernel factorised once.
 
     Attributes:
-        inputs: training inputs ``(M, w)``.
-        inverse: ``K⁻¹ (M, M)``, noise included.
-        weights: ``K⁻¹ T (M, m)`` for the training targets ``T``.
+        inputs: training inputs ``(M, w)`` (a sparse model's inducing inputs).
+        inverse: ``K⁻¹ (M, M)``, noise included (a sparse model's ``C``, `gpdm.sparse`).
+        weights: ``K⁻¹ T (M, m)`` for the training targets ``T`` (a sparse model's ``a``).
     """
 
     inputs: jnp.ndarray
@@ -93,8 +94,17 @@ def _factorise(K: jnp.ndarray, T: jnp.ndarray):
     return inverse, inverse @ T, jitter
 
 
-def _cache(K, inputs, T, what: str) -> GPCache:
-    inverse, weights, jitter = _factorise(K, T)
+_sparse_posterior = jax.jit(sparse.posterior)
+
+
+def _cache(K, inputs, T, what: str, K_uf=None, noise=None) -> GPCache:
+    """The `GPCache` of an exact GP with kernel matrix ``K`` (noise included) through
+    ``inputs``; or, given ``K_uf`` and ``noise``, of the sparse GP with inducing ``inputs``
+    whose noise-free kernel is ``K`` (`gpdm.sparse.posterior`)."""
+    if K_uf is None:
+        inverse, weights, jitter = _factorise(K, T)
+    else:
+        inverse, weights, jitter = _sparse_posterior(K, K_uf, noise, T)
     if not np.all(np.isfinite(np.asarray(weights))):
         raise CholeskyError(
             f"{what}: the training kernel matrix is not positive definite even with jitter; "
@@ -118,6 +128,7 @@ def build_predictor(
     w: np.ndarray,
     mean: np.ndarray,
     s: Structure,
+    inducing=None,
 ) -> Predictor:
     """Factorise the training kernels of a learned model once.
 
@@ -126,19 +137,29 @@ def build_predictor(
         Y_obs: centred poses of the observed frames ``(N_obs, D)``, in ``s.observed`` order.
         alpha, beta, w, mean: the learned hyperparameters (paper order), scales, centring.
         s: the training structure (sequence lengths, dynamics settings, observed frames).
+        inducing: the inducing inputs ``(U_Y, U_X)`` of a sparse model (`gpdm.sparse`; the
+            caches then hold its ``C`` and ``a``), or None.
 
     Returns:
         the `Predictor`; the prediction functions below take it with ``s.dynamics_only()``.
     """
     X = jnp.asarray(X)
     beta = jnp.asarray(beta)
+    alpha = jnp.asarray(alpha)
     X_obs = X[s.observed_index()]
-    map_gp = _cache(map_gram(X_obs, beta), X_obs, jnp.asarray(Y_obs), "the map K_Y")
-    dyn = None
-    if s.kernel is not None:
-        Z, X_out = dynamics_data(X, s)
-        dyn = _cache(s.kernel.gram(Z, jnp.asarray(alpha)), Z, X_out, "the dynamics K_X")
-    return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, jnp.asarray(alpha))
+    Z, X_out = (None, None) if s.kernel is None else dynamics_data(X, s)
+    if inducing is None:
+        map_gp = _cache(map_gram(X_obs, beta), X_obs, jnp.asarray(Y_obs), "the map K_Y")
+        dyn = None if Z is None else _cache(s.kernel.gram(Z, alpha), Z, X_out, "the dynamics K_X")
+    else:
+        U_Y, U_X = (None if u is None else jnp.asarray(u) for u in inducing)
+        K_uu, K_uf = map_cross(U_Y, U_Y, beta), map_cross(U_Y, X_obs, beta)
+        map_gp = _cache(K_uu, U_Y, jnp.asarray(Y_obs), "the map K_uu", K_uf, 1.0 / beta[2])
+        dyn = None
+        if Z is not None:
+            K_uu, K_uf = s.kernel.cross(U_X, U_X, alpha), s.kernel.cross(U_X, Z, alpha)
+            dyn = _cache(K_uu, U_X, X_out, "the dynamics K_uu", K_uf, 1.0 / alpha[-1])
+    return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, alpha)
 
 
 # ----------------------------------------------------------------- one-point predictions
@@ -182,7 +203,7 @@ def dynamics_moments(p: Predictor, s: Structure, Z: jnp.ndarray) -> tuple[jnp.nd
     """
     kernel, alpha = s.kernel, p.alpha
     k = kernel.cross(Z, p.dynamics.inputs, alpha)
-    prior = jax.vmap(lambda z: kernel.cross(z[None], z[None], alpha)[0, 0])(Z) + 1.0 / alpha[-1]
+    prior = kernel.diag(Z, alpha) + 1.0 / alpha[-1]
     return k @ p.dynamics.weights, prior - _explained(p.dynamics, k)
 
 

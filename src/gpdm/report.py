@@ -61,6 +61,14 @@ def format_info(saved, path: str) -> str:
         f"learning: {state.settings.method}"
         + (f", on the data over the scale {state.scale:.6g}" if state.scale != 1 else "")
     )
+    if state.inducing is None:
+        lines.append("GPs: exact")
+    else:
+        kinds = "the map's and the dynamics'" if state.inducing[1] is not None else "the map's"
+        lines.append(
+            f"GPs: sparse (variational bound), {len(state.inducing[0])} inducing points each "
+            f"for {kinds} GP"
+        )
     fit = meta["fit"]
     if fit["n_iter"] is not None:
         state = "converged" if fit["converged"] else "not converged"

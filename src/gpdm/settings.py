@@ -73,6 +73,7 @@ class Settings:
     velocity: bool = False
     dt: float = 1.0
     ard: bool = False
+    inducing: int | None = None
     learning: str | None = None
     balance: float | str | None = None
     fix_dynamics: bool | tuple[float, ...] | None = None
@@ -127,7 +128,15 @@ class Settings:
             raise InputError(
                 f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
             )
-        self._learning_parts()  # checks learning, balance and fix_dynamics together
+        method = self._learning_parts()[0]  # checks learning, balance and fix_dynamics together
+        if self.inducing is not None:
+            check_count(self.inducing, "inducing")
+            if method == "two_stage" or self.w_update == "closed_form":
+                what = "learning='two_stage'" if method == "two_stage" else "w_update='closed_form'"
+                raise InputError(
+                    f"inducing={self.inducing}: a sparse model does not support {what} yet; "
+                    "use inducing=None (the exact model) or another setting"
+                )
 
     # ------------------------------------------------------------- derived values
 

@@ -73,6 +73,8 @@ class FittedState:
         structure: the objective's static structure (layout, kernel, balance, observed frames).
         fit: a `FitInfo`.
         predictor: the training kernels factorised once.
+        inducing: a sparse model's inducing inputs ``(U_Y (M, d), U_X (M, order·d) or None)``
+            (read-only; `gpdm.sparse`), or None for the exact model.
     """
 
     settings: Settings
@@ -87,6 +89,7 @@ class FittedState:
     structure: Structure
     fit: FitInfo
     predictor: Predictor
+    inducing: tuple[np.ndarray, np.ndarray | None] | None = None
 
     @classmethod
     @compute
@@ -102,12 +105,13 @@ class FittedState:
         missing: Sequence[np.ndarray] | None,
         fit: FitInfo | None = None,
         scale: float = 1.0,
+        inducing: Sequence[np.ndarray | None] | None = None,
     ) -> FittedState:
         """Freeze checked values into a state and factorise its kernels.
 
         ``Y`` are centred poses per sequence (missing frames' values are not used); with
         ``fit=None`` the objective is evaluated here (raising for values that do not fit).
-        ``scale`` is the attribute of that name.
+        ``scale`` and ``inducing`` are the attributes of those names.
         """
         Y = tuple(frozen(a) for a in Y)
         X = tuple(frozen(a) for a in X)
@@ -125,11 +129,16 @@ class FittedState:
         )
         alpha = frozen(np.ones(0) if s.kernel is None else alpha)
         beta, w, mean = frozen(beta), frozen(w), frozen(mean)
+        if inducing is not None:
+            U_Y, U_X = inducing
+            inducing = (frozen(U_Y), None if s.kernel is None else frozen(U_X))
         if fit is None:
-            fit = FitInfo(evaluate(Y, X, alpha, beta, w, s)[0], frozen(np.zeros(0)))
+            fit = FitInfo(evaluate(Y, X, alpha, beta, w, s, inducing)[0], frozen(np.zeros(0)))
         Y_obs = np.concatenate(Y)[s.observed_index()]
-        predictor = build_predictor(np.concatenate(X), Y_obs, alpha, beta, w, mean, s)
-        return cls(settings, Y, X, alpha, beta, w, mean, masks, float(scale), s, fit, predictor)
+        predictor = build_predictor(np.concatenate(X), Y_obs, alpha, beta, w, mean, s, inducing)
+        return cls(
+            settings, Y, X, alpha, beta, w, mean, masks, float(scale), s, fit, predictor, inducing
+        )
 
     @property
     def latent_dim(self) -> int:
@@ -151,7 +160,8 @@ class FittedState:
     @compute
     def neg_log_posterior(self) -> float:
         """The objective ``L`` of Eq. 15 at this state (evaluated anew)."""
-        return evaluate(self.Y, self.X, self.alpha, self.beta, self.w, self.structure)[0]
+        values = (self.Y, self.X, self.alpha, self.beta, self.w, self.structure, self.inducing)
+        return evaluate(*values)[0]
 
     def training_latents(self, Y: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
         """The latents of the training sequence equal to centred ``Y (T, D)`` on its observed

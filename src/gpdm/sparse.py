@@ -1,0 +1,111 @@
+"""Inducing-point GPs: Titsias's collapsed variational bound and its predictor, in JAX alone.
+
+For a GP term of the GPDM with inputs ``F (n, w)``, targets ``T (n, m)`` (columns independent
+under one kernel ``k``), noise variance ``σ²`` and ``M`` inducing inputs ``U (M, w)``, let
+``Q = K_fu K_uu⁻¹ K_uf``. The bound (Titsias 2009, Eq. 9, for ``m`` columns)
+
+    V = m/2 [n ln 2π + ln|Q + σ² I|] + ½ tr((Q + σ² I)⁻¹ T Tᵀ) + m/(2σ²) (tr K_ff - tr Q)
+
+is at least ``-ln N(T | 0, (K_ff + σ² I) ⊗ I_m)`` and equals it when ``U = F`` (then
+``Q = K_ff``). With ``L Lᵀ = K_uu``, ``A = L⁻¹ K_uf / σ`` and ``L_B L_Bᵀ = B = I + A Aᵀ``:
+
+    ln|Q + σ² I| = n ln σ² + 2 Σ ln diag L_B,     tr Q = σ² ‖A‖²,
+    tr((Q + σ² I)⁻¹ T Tᵀ) = ‖T‖²/σ² - ‖c‖²,       c = L_B⁻¹ A T / σ,
+
+so a value costs ``O(n M² + n M m)`` time and ``O(n M)`` memory; no ``n × n`` matrix is formed.
+Its posterior predicts at new inputs with mean ``k(z, U) a``, ``a = L⁻ᵀ L_B⁻ᵀ c``, and variance
+``k(z, z) - k(z, U) C k(U, z)``, ``C = K_uu⁻¹ - (K_uu + K_uf K_fu / σ²)⁻¹ = L⁻ᵀ (I - B⁻¹) L⁻¹``:
+the form of the exact GP's ``K⁻¹ T`` and ``K⁻¹`` (`gpdm.predict.GPCache`), which it equals for
+``U = F``.
+
+Why this bound rather than FITC or DTC: it is a bound on the exact term, so learning the
+inducing inputs with the rest cannot overfit them (FITC's heteroscedastic correction can), and
+it reduces to the exact objective in the limit (tested); DTC lacks the trace term that keeps
+``U`` near the data.
+
+``K_uu`` of inducing inputs that nearly coincide is singular: the factorisation then adds a
+jitter to its diagonal, tenfold from ``1e-10`` up to ``1e-6`` times its mean diagonal (as
+`gpdm.linalg` does for the exact kernels), and reports it; beyond that the value is ``+inf``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import solve_triangular
+
+from .linalg import JITTER_MAX, JITTER_START
+
+LN2PI = math.log(2 * math.pi)
+#: the jitters tried on K_uu's diagonal, in units of its mean diagonal
+_JITTERS = (
+    0.0,
+    *(JITTER_START * 10.0**k for k in range(round(math.log10(JITTER_MAX / JITTER_START)) + 1)),
+)
+
+
+def cholesky(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(L, jitter)``: the lower Cholesky factor of ``K + jitter I`` for the smallest jitter
+    of the module docstring that makes it succeed (NaN factor and ``jitter = inf`` when none
+    does). Differentiable in ``K``; the jitter is chosen outside the gradient."""
+    scale = jnp.mean(jnp.diag(K))
+    jitters = scale * jnp.asarray(_JITTERS)
+    eye = jnp.eye(K.shape[0], dtype=K.dtype)
+
+    def fails(i):
+        L = jnp.linalg.cholesky(jax.lax.stop_gradient(K) + jitters[i] * eye)
+        return ~jnp.all(jnp.isfinite(L))
+
+    last = len(_JITTERS)
+    i = jax.lax.while_loop(
+        lambda i: (i < last) & fails(jnp.minimum(i, last - 1)), lambda i: i + 1, 0
+    )
+    jitter = jnp.where(i < last, jitters[jnp.minimum(i, last - 1)], jnp.inf)
+    jitter = jnp.where(jnp.isfinite(scale) & (scale > 0), jitter, jnp.inf)
+    L = jnp.linalg.cholesky(K + jnp.where(jnp.isfinite(jitter), jitter, 0.0) * eye)
+    return jnp.where(jnp.isfinite(jitter), L, jnp.nan), jitter
+
+
+def _factors(K_uu, K_uf, noise):
+    """``(L, A, L_B, jitter)`` of the module docstring."""
+    L, jitter = cholesky(K_uu)
+    A = solve_triangular(L, K_uf, lower=True) / jnp.sqrt(noise)
+    B = jnp.eye(K_uu.shape[0], dtype=K_uu.dtype) + A @ A.T
+    return L, A, jnp.linalg.cholesky(B), jitter
+
+
+def bound_nll(
+    K_uu: jnp.ndarray, K_uf: jnp.ndarray, trace_ff: jnp.ndarray, noise: jnp.ndarray, T: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(V, jitter)``: the bound of the module docstring.
+
+    Args:
+        K_uu: noise-free kernel of the inducing inputs ``(M, M)``.
+        K_uf: their cross-kernel with the inputs ``(M, n)``.
+        trace_ff: ``tr K_ff``, the sum of the noise-free kernel's diagonal over the inputs.
+        noise: the noise variance ``σ²``.
+        T: targets ``(n, m)``.
+    """
+    n, m = T.shape
+    _, A, L_B, jitter = _factors(K_uu, K_uf, noise)
+    c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
+    logdet = n * jnp.log(noise) + 2.0 * jnp.sum(jnp.log(jnp.diag(L_B)))
+    quad = jnp.sum(T * T) / noise - jnp.sum(c * c)
+    trace = (trace_ff - noise * jnp.sum(A * A)) / noise
+    value = 0.5 * m * (n * LN2PI + logdet) + 0.5 * quad + 0.5 * m * trace
+    return jnp.where(jnp.isfinite(jitter) & jnp.isfinite(value), value, jnp.inf), jitter
+
+
+def posterior(
+    K_uu: jnp.ndarray, K_uf: jnp.ndarray, noise: jnp.ndarray, T: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """``(C (M, M), a (M, m), jitter)``: the predictor of the module docstring."""
+    L, A, L_B, jitter = _factors(K_uu, K_uf, noise)
+    c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
+    a = solve_triangular(L.T, solve_triangular(L_B.T, c, lower=False), lower=False)
+    L_inv = solve_triangular(L, jnp.eye(K_uu.shape[0], dtype=K_uu.dtype), lower=True)
+    B_half = solve_triangular(L_B, L_inv, lower=True)  # L_B⁻¹ L⁻¹
+    C = L_inv.T @ L_inv - B_half.T @ B_half
+    return 0.5 * (C + C.T), a, jitter
