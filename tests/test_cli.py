@@ -110,7 +110,10 @@ def test_fit_with_rotvec_root_rotation(work, capsys):
     assert status == 0, out
     saved = load_file(work / "r.gpdm")
     encoder = saved.encoder
-    assert encoder.root_rotation == "rotvec" and saved.metadata["format_version"] == 3
+    assert (
+        encoder.root_rotation == "rotvec"
+        and saved.metadata["format_version"] == gpdm.io.FORMAT_VERSION
+    )
     Y = encoder.transform(gpdm.mocap.load_bvh(work / "walk.bvh"))
     np.testing.assert_allclose(saved.model.Y_[0] + saved.model.mean_, Y, rtol=0, atol=1e-12)
     euler = gpdm.mocap.PoseEncoder("nips62").fit_transform(gpdm.mocap.load_bvh(work / "walk.bvh"))

@@ -114,7 +114,7 @@ def test_file_is_a_zip_of_json_and_plain_npy_arrays(tmp_path, walk_model):
     assert {"alpha.npy", "beta.npy", "w.npy", "Y/0.npy", "X/0.npy", "encoder/mean.npy"} <= set(
         names
     )
-    assert meta["format"] == "gpdm-model" and meta["format_version"] == FORMAT_VERSION == 3
+    assert meta["format"] == "gpdm-model" and meta["format_version"] == FORMAT_VERSION == 4
     assert meta["gpdm_version"] == gpdm.__version__
     assert meta["settings"]["dynamics"] == "linear+rbf"
     assert meta["encoder"]["preset"] == "wang50" and meta["encoder"]["root_rotation"] == "euler"
@@ -350,7 +350,7 @@ def test_rotvec_encoder_round_trips(tmp_path, turning_walk):
     save_model(path, model, encoder)
     with zipfile.ZipFile(path) as archive:
         meta = json.loads(archive.read("gpdm.json"))
-    assert meta["format_version"] == 3 == FORMAT_VERSION
+    assert meta["format_version"] == 4 == FORMAT_VERSION
     assert meta["encoder"]["root_rotation"] == "rotvec"
     loaded = load_model(path).encoder
     assert loaded.root_rotation == "rotvec"

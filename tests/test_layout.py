@@ -22,6 +22,7 @@ LAYERS = (
     "progress",
     "kernels",
     "linalg",
+    "sparse",
     "validate",
     "settings",
     "init",

@@ -9,9 +9,12 @@ Both halves of the GPDM objective have the form of a zero-mean matrix-normal den
     ∂/∂K = ½ (m K⁻¹ - K⁻¹ Z Zᵀ K⁻¹),      ∂/∂Z = K⁻¹ Z.
 
 JAX has no inverse-from-Cholesky routine, and building ``K⁻¹`` from triangular solves costs
-about three times the flops of LAPACK's ``potrf`` + ``potri``. So the factorisation runs on the
-host through scipy's LAPACK (a ``pure_callback``), and the gradient is a hand-written VJP;
-everything around it (the kernels and their derivatives) stays in JAX.
+about three times the flops of LAPACK's ``potrf`` + ``potri``. So on a CPU the factorisation
+runs on the host through scipy's LAPACK (a ``pure_callback``), and the gradient is a
+hand-written VJP; everything around it (the kernels and their derivatives) stays in JAX. When
+JAX's default device is a GPU the same values come from JAX's own Cholesky factorisation and
+triangular solves (`cholesky`; no host round trip), with the same VJP; both paths agree to
+rounding (tested on CPU).
 
 Cholesky failures are handled on purpose: the factorisation retries with a jitter on the
 diagonal, growing tenfold from ``1e-10`` up to ``1e-6`` times the mean diagonal, and reports
@@ -87,8 +90,54 @@ def _from_words(u) -> np.ndarray:
     return u.view(np.float64).reshape(u.shape[:-1])
 
 
+#: the jitters tried on a diagonal, in units of its mean (0, then JITTER_START up to JITTER_MAX)
+_JITTERS = (
+    0.0,
+    *(JITTER_START * 10.0**k for k in range(round(math.log10(JITTER_MAX / JITTER_START)) + 1)),
+)
+
+
+def cholesky(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(L, jitter)``: the lower Cholesky factor of ``K + jitter I``, in JAX alone, for the
+    smallest jitter of the module docstring that makes it succeed (a NaN factor and
+    ``jitter = inf`` when none does). Differentiable in ``K``; the jitter is chosen outside the
+    gradient."""
+    scale = jnp.mean(jnp.diag(K))
+    jitters = scale * jnp.asarray(_JITTERS)
+    eye = jnp.eye(K.shape[0], dtype=K.dtype)
+    last = len(_JITTERS) - 1
+
+    def fails(i):
+        L = jnp.linalg.cholesky(jax.lax.stop_gradient(K) + jitters[jnp.minimum(i, last)] * eye)
+        return ~jnp.all(jnp.isfinite(L))
+
+    i = jax.lax.while_loop(lambda i: (i <= last) & fails(i), lambda i: i + 1, 0)
+    ok = (i <= last) & jnp.isfinite(scale) & (scale > 0)
+    jitter = jnp.where(ok, jitters[jnp.minimum(i, last)], jnp.inf)
+    L = jnp.linalg.cholesky(K + jnp.where(ok, jitter, 0.0) * eye)
+    return jnp.where(ok, L, jnp.nan), jitter
+
+
+def on_accelerator() -> bool:
+    """Whether JAX's default device is a GPU (or TPU): there the factorisation runs in JAX
+    (`cholesky`), not through a host callback to LAPACK, which would copy every kernel
+    matrix to the host and back."""
+    return jax.default_backend() != "cpu"
+
+
+def _jax_logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """`_logdet_inverse_upper` in JAX alone (the accelerator path)."""
+    L, jitter = cholesky(K)
+    logdet = jnp.where(jnp.isfinite(jitter), 2.0 * jnp.sum(jnp.log(jnp.diag(L))), jnp.inf)
+    L_inv = jax.scipy.linalg.solve_triangular(L, jnp.eye(K.shape[0], dtype=K.dtype), lower=True)
+    return logdet, jnp.triu(L_inv.T @ L_inv), jitter
+
+
 def _logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """``(ln|K|, U, jitter)``, ``U`` the upper triangle of ``K⁻¹`` (see `logdet_inverse`)."""
+    """``(ln|K|, U, jitter)``, ``U`` the upper triangle of ``K⁻¹`` (see `logdet_inverse`):
+    by LAPACK on the host, or on an accelerator in JAX (`on_accelerator`)."""
+    if on_accelerator():
+        return _jax_logdet_inverse_upper(K)
     n = K.shape[0]
 
     def host(words):

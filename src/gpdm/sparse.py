@@ -32,40 +32,12 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import solve_triangular
 
-from .linalg import JITTER_MAX, JITTER_START
+from .linalg import cholesky
 
 LN2PI = math.log(2 * math.pi)
-#: the jitters tried on K_uu's diagonal, in units of its mean diagonal
-_JITTERS = (
-    0.0,
-    *(JITTER_START * 10.0**k for k in range(round(math.log10(JITTER_MAX / JITTER_START)) + 1)),
-)
-
-
-def cholesky(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(L, jitter)``: the lower Cholesky factor of ``K + jitter I`` for the smallest jitter
-    of the module docstring that makes it succeed (NaN factor and ``jitter = inf`` when none
-    does). Differentiable in ``K``; the jitter is chosen outside the gradient."""
-    scale = jnp.mean(jnp.diag(K))
-    jitters = scale * jnp.asarray(_JITTERS)
-    eye = jnp.eye(K.shape[0], dtype=K.dtype)
-
-    def fails(i):
-        L = jnp.linalg.cholesky(jax.lax.stop_gradient(K) + jitters[i] * eye)
-        return ~jnp.all(jnp.isfinite(L))
-
-    last = len(_JITTERS)
-    i = jax.lax.while_loop(
-        lambda i: (i < last) & fails(jnp.minimum(i, last - 1)), lambda i: i + 1, 0
-    )
-    jitter = jnp.where(i < last, jitters[jnp.minimum(i, last - 1)], jnp.inf)
-    jitter = jnp.where(jnp.isfinite(scale) & (scale > 0), jitter, jnp.inf)
-    L = jnp.linalg.cholesky(K + jnp.where(jnp.isfinite(jitter), jitter, 0.0) * eye)
-    return jnp.where(jnp.isfinite(jitter), L, jnp.nan), jitter
 
 
 def _factors(K_uu, K_uf, noise):
