@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 import gpdm
+from gpdm import progress
 from gpdm.cli import load_file, main
 from gpdm.progress import ProgressBar
 from gpdm.report import snr_and_length_scales
@@ -319,6 +320,18 @@ def test_progress_bar_in_a_log_prints_tenths():
     bar.close()
     lines = stream.getvalue().splitlines()
     assert len(lines) == 10 and "100/100  objective -100.0000" in lines[-1]
+    assert "left" in lines[0] and "left" not in lines[-1]
+
+
+def test_progress_bar_tells_the_time_left(monkeypatch):
+    clock = iter([0.0, 10.0, 20.0])  # start, then 10 s per iteration
+    monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
+    stream = io.StringIO()
+    bar = ProgressBar(400, "fit", stream=stream)
+    bar(40, 1.0)
+    assert "40/400  objective 1.0000  10.0 s, at most 15 min 0 s left" in stream.getvalue()
+    bar(80, 1.0)
+    assert "at most 13 min 20 s left" in stream.getvalue()
 
 
 # ----------------------------------------------------------------- prediction

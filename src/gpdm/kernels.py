@@ -56,9 +56,22 @@ def sq_dist(A: jnp.ndarray, B: jnp.ndarray) -> jnp.ndarray:
     return out
 
 
-def map_cross(X1: jnp.ndarray, X2: jnp.ndarray, beta: jnp.ndarray) -> jnp.ndarray:
-    """Noise-free map kernel ``β1 exp(-β2/2 ‖x - x'‖²)`` of Eq. 6, shape ``(n1, n2)``."""
-    return beta[0] * jnp.exp(-0.5 * beta[1] * sq_dist(X1, X2))
+def gemm_sq_dist(A: jnp.ndarray, B: jnp.ndarray) -> jnp.ndarray:
+    """`sq_dist` as ``‖a‖² + ‖b‖² - 2aᵀb`` (one matrix product), clipped at 0.
+
+    About twice as fast as `sq_dist` under autodiff for many points against a few (the sparse
+    model's cross-kernels, `gpdm.sparse`), but off by rounding of order ``1e-16 ‖a‖ ‖b‖``, so
+    not exactly zero for coincident points.
+    """
+    aa = jnp.sum(A * A, axis=1)[:, None]
+    bb = jnp.sum(B * B, axis=1)[None, :]
+    return jnp.maximum(aa + bb - 2.0 * (A @ B.T), 0.0)
+
+
+def map_cross(X1: jnp.ndarray, X2: jnp.ndarray, beta: jnp.ndarray, dist=sq_dist) -> jnp.ndarray:
+    """Noise-free map kernel ``β1 exp(-β2/2 ‖x - x'‖²)`` of Eq. 6, shape ``(n1, n2)``;
+    ``dist`` computes the squared distances (`sq_dist`, or `gemm_sq_dist`)."""
+    return beta[0] * jnp.exp(-0.5 * beta[1] * dist(X1, X2))
 
 
 def map_gram(X: jnp.ndarray, beta: jnp.ndarray) -> jnp.ndarray:
@@ -115,8 +128,9 @@ class DynamicsKernel:
         out.append(math.e)
         return tuple(out)
 
-    def cross(self, Z1: jnp.ndarray, Z2: jnp.ndarray, alpha: jnp.ndarray) -> jnp.ndarray:
-        """Noise-free kernel between dynamics inputs ``Z1 (n1, w)`` and ``Z2 (n2, w)``."""
+    def cross(self, Z1: jnp.ndarray, Z2: jnp.ndarray, alpha: jnp.ndarray, dist=sq_dist):
+        """Noise-free kernel ``(n1, n2)`` between dynamics inputs ``Z1 (n1, w)`` and
+        ``Z2 (n2, w)``; ``dist`` computes the squared distances (`sq_dist`, `gemm_sq_dist`)."""
         b = self.n_blocks
         d = Z1.shape[1] // b
         blocks1 = [Z1[:, i * d : (i + 1) * d] for i in range(b)]
@@ -126,7 +140,7 @@ class DynamicsKernel:
         if "rbf" in self.name:
             scale, widths = alpha[0], alpha[1 : 1 + b]
             i = 1 + b
-            expo = sum(widths[j] * sq_dist(blocks1[j], blocks2[j]) for j in range(b))
+            expo = sum(widths[j] * dist(blocks1[j], blocks2[j]) for j in range(b))
             K = scale * jnp.exp(-0.5 * expo)
         if "linear" in self.name:
             K = K + sum(alpha[i + j] * (blocks1[j] @ blocks2[j].T) for j in range(b))

@@ -33,7 +33,7 @@ import numpy as np
 
 from . import sparse
 from .errors import InputError
-from .kernels import DynamicsKernel, map_cross, map_gram
+from .kernels import DynamicsKernel, gemm_sq_dist, map_cross, map_gram
 from .linalg import JITTER_MAX, CholeskyError, JitterWarning, gaussian_nll
 from .runtime import compute
 from .validate import (
@@ -162,7 +162,7 @@ def map_nll(
         value, jitter = gaussian_nll(map_gram(X_obs, beta), T)
     else:
         trace = X_obs.shape[0] * beta[0]
-        K_uu, K_uf = map_cross(U, U, beta), map_cross(U, X_obs, beta)
+        K_uu, K_uf = map_cross(U, U, beta), map_cross(U, X_obs, beta, gemm_sq_dist)
         value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / beta[2], T)
     return value + scale_jacobian(Y_obs.shape[0], w), jitter
 
@@ -188,7 +188,7 @@ def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure, U: jnp.ndarra
     else:
         kernel = s.kernel
         trace = jnp.sum(kernel.diag(Z, alpha))
-        K_uu, K_uf = kernel.cross(U, U, alpha), kernel.cross(U, Z, alpha)
+        K_uu, K_uf = kernel.cross(U, U, alpha), kernel.cross(U, Z, alpha, gemm_sq_dist)
         value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / alpha[-1], X_out)
     return value + latent_prior(X, s), jitter
 

@@ -8,7 +8,8 @@ import time
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr: ``[####----] 120/300  objective -1234.5  2.1 s``.
+    """A one-line progress bar on stderr:
+    ``[####----] 120/300  objective -1234.5  2.1 s, at most 3 s left``.
 
     On a terminal the line is rewritten at most every 0.1 s; elsewhere (logs, pipes) a line is
     printed at every tenth of ``total``.
@@ -38,12 +39,26 @@ class ProgressBar:
     def _line(self, iteration: int, value: float, now: float) -> str:
         filled = min(self.width, round(self.width * iteration / self.total))
         bar = "#" * filled + "-" * (self.width - filled)
+        spent = now - self.start
+        left = ""
+        if 0 < iteration < self.total:  # at most: the fit may stop early, when it converges
+            left = f", at most {_duration(spent / iteration * (self.total - iteration))} left"
         return (
             f"{self.label} [{bar}] {iteration:>{len(str(self.total))}}/{self.total}  "
-            f"objective {value:.4f}  {now - self.start:.1f} s"
+            f"objective {value:.4f}  {spent:.1f} s{left}"
         )
 
     def close(self) -> None:
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    """``"42 s"``, ``"3 min 5 s"`` or ``"2 h 10 min"``."""
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds} s"
+    if seconds < 3600:
+        return f"{seconds // 60} min {seconds % 60} s"
+    return f"{seconds // 3600} h {seconds % 3600 // 60} min"

@@ -41,11 +41,14 @@ LN2PI = math.log(2 * math.pi)
 
 
 def _factors(K_uu, K_uf, noise):
-    """``(L, A, L_B, jitter)`` of the module docstring."""
+    """``(L⁻¹, A, L_B, jitter)`` of the module docstring. ``A = L⁻¹ K_uf / σ`` is a matrix
+    product with the explicit ``L⁻¹`` (``M × M``), twice as fast under autodiff as a
+    triangular solve with ``n`` right-hand sides."""
     L, jitter = cholesky(K_uu)
-    A = solve_triangular(L, K_uf, lower=True) / jnp.sqrt(noise)
-    B = jnp.eye(K_uu.shape[0], dtype=K_uu.dtype) + A @ A.T
-    return L, A, jnp.linalg.cholesky(B), jitter
+    eye = jnp.eye(K_uu.shape[0], dtype=K_uu.dtype)
+    L_inv = solve_triangular(L, eye, lower=True)
+    A = (L_inv @ K_uf) / jnp.sqrt(noise)
+    return L_inv, A, jnp.linalg.cholesky(eye + A @ A.T), jitter
 
 
 def bound_nll(
@@ -74,10 +77,9 @@ def posterior(
     K_uu: jnp.ndarray, K_uf: jnp.ndarray, noise: jnp.ndarray, T: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
     """``(C (M, M), a (M, m), jitter)``: the predictor of the module docstring."""
-    L, A, L_B, jitter = _factors(K_uu, K_uf, noise)
+    L_inv, A, L_B, jitter = _factors(K_uu, K_uf, noise)
     c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
-    a = solve_triangular(L.T, solve_triangular(L_B.T, c, lower=False), lower=False)
-    L_inv = solve_triangular(L, jnp.eye(K_uu.shape[0], dtype=K_uu.dtype), lower=True)
+    a = L_inv.T @ solve_triangular(L_B.T, c, lower=False)
     B_half = solve_triangular(L_B, L_inv, lower=True)  # L_B⁻¹ L⁻¹
     C = L_inv.T @ L_inv - B_half.T @ B_half
     return 0.5 * (C + C.T), a, jitter
