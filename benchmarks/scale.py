@@ -1,6 +1,6 @@
 """Scale of the sparse GPDM: seconds per objective+gradient evaluation against frames.
 
-For N = 2,000, 10,000, 20,000 and 100,000 frames (a synthetic walk-like cycle: latents on a
+For N = 2,000, 10,000, 20,000, 40,000 and 100,000 frames (a synthetic walk-like cycle: latents on a
 noisy helix, D = 62 channels of a random tanh map of them, first-order linear+RBF dynamics,
 d = 3) prints the median seconds of one evaluation of the negative log posterior and its
 gradient in every learned variable (X, the inducing inputs, ln α, ln β, ln w), as `gpdm.fit`
@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-FRAMES = (2_000, 10_000, 20_000, 100_000)
+FRAMES = (2_000, 10_000, 20_000, 40_000, 100_000)
 INDUCING = (64, 128, 256)
 EXACT_UP_TO = 2_000
 D, d = 62, 3

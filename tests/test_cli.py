@@ -121,6 +121,31 @@ def test_fit_with_rotvec_root_rotation(work, capsys):
     assert not np.allclose(Y[:, encoder.rotation_columns_], euler[:, encoder.rotation_columns_])
 
 
+def test_fit_reads_a_folder_or_a_pattern_of_motions(work, capsys, tmp_path):
+    """A folder of AMC files with its one ASF, or a pattern: every file is a sequence."""
+    walk = gpdm.mocap.load_amc(work / "walk.asf", work / "walk.amc")
+    folder = tmp_path / "walks"
+    folder.mkdir()
+    gpdm.mocap.save_asf(folder / "walker.asf", walk.skeleton)
+    for k, (a, b) in enumerate([(0, 20), (5, 30)]):
+        gpdm.mocap.save_amc(folder / f"w{k}.amc", walk[a:b])
+    (folder / "notes.txt").write_text("not a motion")
+    options = ("--max-iter", "2", "--latent-dim", "2")
+    status, _, err = _run(capsys, "fit", folder, *options, "-o", tmp_path / "f.gpdm")
+    assert status == 0, err
+    assert [len(x) for x in load_file(tmp_path / "f.gpdm").model.X_] == [20, 25]
+    pattern = str(folder / "w*.amc")
+    status, _, err = _run(capsys, "fit", pattern, *options, "-o", tmp_path / "g.gpdm")
+    assert status == 0, err
+    assert [len(x) for x in load_file(tmp_path / "g.gpdm").model.X_] == [20, 25]
+    status, _, err = _run(capsys, "fit", str(folder / "z*.bvh"), "-o", tmp_path / "h.gpdm")
+    assert "z*.bvh: no motion file (.amc .bvh .csv .npy) matches it" in _one_line_error(status, err)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    status, _, err = _run(capsys, "fit", empty, "-o", tmp_path / "h.gpdm")
+    assert "a folder without motion files" in _one_line_error(status, err)
+
+
 def test_fit_several_pose_matrices_with_a_header(work, capsys):
     status, out, _ = _run(
         capsys,

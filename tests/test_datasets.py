@@ -38,6 +38,17 @@ def test_reads_from_the_data_dir(cmu, tmp_path):
     assert not (tmp_path / "cmu").exists()
 
 
+def test_a_list_of_trials_in_one_call(cmu, tmp_path):
+    walks = datasets.cmu(["07_01", "07_02"], data_dir=cmu, cache_dir=tmp_path, download=False)
+    assert [len(m) for m in walks] == [316, 329]
+    one = datasets.cmu("07_02", data_dir=cmu, download=False)
+    np.testing.assert_array_equal(walks[1].frames, one.frames)
+    with pytest.raises(datasets.InputError, match="expected a CMU trial name like"):
+        datasets.cmu(["07_01", "walk"], data_dir=cmu, download=False)  # checked before reading
+    with pytest.raises(datasets.InputError, match="non-empty list"):
+        datasets.cmu([], data_dir=cmu, download=False)
+
+
 def test_gpdm_cmu_dir_env(cmu, tmp_path, monkeypatch):
     monkeypatch.setenv("GPDM_CMU_DIR", str(cmu))
     assert len(datasets.cmu("64_01", cache_dir=tmp_path, download=False)) == 448

@@ -12,7 +12,7 @@ import gpdm
 from gpdm import io as model_io
 from gpdm.cli import main
 from gpdm.linalg import JitterWarning
-from gpdm.objective import dynamics_data, neg_log_posterior_parts, structure
+from gpdm.objective import dynamics_data, neg_log_posterior_parts, parts_jit, structure
 from gpdm.predict import build_predictor, dynamics_moments, pairs_nll, reconstruct
 from gpdm.runtime import compute
 from gpdm.state import FittedState
@@ -62,8 +62,8 @@ def _at_inputs(X, s):
 def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case):
     masks = [np.arange(14) % 5 == 2, np.zeros(11, bool)]
     X, Y, alpha, beta, w, s = _problem(case, masks=masks, balance=2.5)
-    exact = neg_log_posterior_parts(X, alpha, beta, w, Y, s)
-    sparse = neg_log_posterior_parts(X, alpha, beta, w, Y, s, _at_inputs(X, s))
+    exact = parts_jit(X, alpha, beta, w, Y, s)
+    sparse = parts_jit(X, alpha, beta, w, Y, s, _at_inputs(X, s))
     for key in ("map", "dynamics", "total"):
         np.testing.assert_allclose(float(sparse[key]), float(exact[key]), rtol=1e-8)
 
@@ -71,8 +71,8 @@ def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case):
         return neg_log_posterior_parts(X, alpha, beta, w, Y, s, inducing)["total"]
 
     U = _at_inputs(X, s)
-    g_exact = jax.grad(total, argnums=(0, 1, 2, 3))(X, alpha, beta, w)
-    g_sparse = jax.grad(total, argnums=(0, 1, 2, 3))(X, alpha, beta, w, U)
+    grad = jax.jit(jax.grad(total, argnums=(0, 1, 2, 3)))
+    g_exact, g_sparse = grad(X, alpha, beta, w), grad(X, alpha, beta, w, U)
     for a, b in zip(g_exact, g_sparse):
         if a.size:
             np.testing.assert_allclose(b, a, rtol=1e-8, atol=1e-8 * float(jnp.abs(a).max()))
@@ -81,16 +81,16 @@ def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case):
 @compute
 def test_fewer_inducing_inputs_bound_the_exact_objective_from_above():
     X, Y, alpha, beta, w, s = _problem("first order")
-    exact = float(neg_log_posterior_parts(X, alpha, beta, w, Y, s)["total"])
+    exact = float(parts_jit(X, alpha, beta, w, Y, s)["total"])
     rng = np.random.default_rng(3)
     Z = dynamics_data(X, s)[0]
     for M in (2, 5, 12):
         U = (X[rng.choice(len(X), M, replace=False)], Z[rng.choice(len(Z), M, replace=False)])
-        value = float(neg_log_posterior_parts(X, alpha, beta, w, Y, s, U)["total"])
+        value = float(parts_jit(X, alpha, beta, w, Y, s, U)["total"])
         assert value >= exact - 1e-9 * abs(exact)
     # anywhere else than at the inputs, but as many: still above
     U = (X + 0.3, Z - 0.2)
-    assert float(neg_log_posterior_parts(X, alpha, beta, w, Y, s, U)["total"]) > exact
+    assert float(parts_jit(X, alpha, beta, w, Y, s, U)["total"]) > exact
 
 
 @compute
@@ -100,10 +100,11 @@ def test_the_gradient_in_the_inducing_inputs_matches_finite_differences():
     Z = dynamics_data(X, s)[0]
     U = (X[::4] + 0.1, Z[::3] - 0.1)
 
+    @jax.jit
     def total(U_Y, U_X):
         return neg_log_posterior_parts(X, alpha, beta, w, Y, s, (U_Y, U_X))["total"]
 
-    grads = jax.grad(total, argnums=(0, 1))(*U)
+    grads = jax.jit(jax.grad(total, argnums=(0, 1)))(*U)
     for which in range(2):
         direction = rng.normal(size=U[which].shape)
         h = 1e-6
@@ -271,11 +272,11 @@ def test_the_jax_factorisation_of_the_gpu_path_equals_lapack_on_cpu(case, monkey
     def total(X, alpha, beta):
         return neg_log_posterior_parts(X, alpha, beta, w, Y, s)["total"]
 
-    host_value, host_grads = jax.value_and_grad(total, argnums=(0, 1, 2))(X, alpha, beta)
+    host_value, host_grads = jax.jit(jax.value_and_grad(total, argnums=(0, 1, 2)))(X, alpha, beta)
     monkeypatch.setattr(linalg, "on_accelerator", lambda: True)
     jax.clear_caches()
     try:
-        value, grads = jax.value_and_grad(total, argnums=(0, 1, 2))(X, alpha, beta)
+        value, grads = jax.jit(jax.value_and_grad(total, argnums=(0, 1, 2)))(X, alpha, beta)
         bad = linalg.logdet_inverse(jnp.asarray([[1.0, 2.0], [2.0, 1.0]]))  # not PD
         collapsed = linalg.logdet_inverse(jnp.ones((3, 3)))  # singular: jitter
     finally:

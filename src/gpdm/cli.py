@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import math
 import sys
 import time
@@ -84,6 +85,35 @@ def _mask(spec: str, n_frames: int) -> np.ndarray:
     for start, stop in _frame_ranges(spec, n_frames):
         mask[start:stop] = True
     return mask
+
+
+def _motion_files(paths: list[str], asf: str | None) -> tuple[list[str], str | None]:
+    """The input files that ``paths`` name: a folder stands for its motion files (AMC, BVH,
+    CSV, NPY; sorted), a pattern with ``*``, ``?`` or ``[`` for the files it matches (sorted);
+    and the skeleton: ``asf``, else the one ``.asf`` of the folders when AMC files are read."""
+    out, folders = [], []
+    inputs = files.MOTION_INPUTS + files.ARRAY_INPUTS
+    for text in paths:
+        path = Path(text)
+        if path.is_dir():
+            found = sorted(str(f) for f in path.iterdir() if f.suffix.lower() in inputs)
+            if not found:
+                raise InputError(f"{text}: a folder without motion files ({' '.join(inputs)})")
+            out += found
+            folders.append(path)
+        elif not path.exists() and any(c in text for c in "*?["):
+            found = sorted(f for f in glob.glob(text) if Path(f).suffix.lower() in inputs)
+            if not found:
+                raise InputError(f"{text}: no motion file ({' '.join(inputs)}) matches it")
+            out += found
+            folders += sorted({Path(f).parent for f in found})
+        else:
+            out.append(text)
+    if asf is None and any(Path(f).suffix.lower() == ".amc" for f in out):
+        skeletons = sorted({f for d in folders for f in d.glob("*.asf")})
+        if len(skeletons) == 1:
+            asf = str(skeletons[0])
+    return out, asf
 
 
 def _read_sources(paths: list[str], asf: str | None, subsample: int) -> list[Source]:
@@ -392,8 +422,9 @@ def _fit(args: argparse.Namespace) -> int:
     from .io import save_model
 
     out = files.check_suffix(args.output, (".gpdm",), "model")
-    _check_outputs([out], args.motion, args.asf)
-    sources = _read_sources(args.motion, args.asf, args.subsample)
+    motions, asf = _motion_files(args.motion, args.asf)
+    _check_outputs([out], motions, asf)
+    sources = _read_sources(motions, asf, args.subsample)
     Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
     masks = _fit_masks(args.missing, Ys, encoder)
     model, seconds = run_fit(
@@ -800,7 +831,13 @@ def _subparser(sub, name: str, help: str, examples: str, run) -> argparse.Argume
 
 def _add_fit(sub) -> None:
     p = _subparser(sub, "fit", "learn a GPDM from motion files", FIT_EXAMPLES, _fit)
-    p.add_argument("motion", nargs="+", metavar="MOTION", help="AMC, BVH, CSV or NPY files")
+    p.add_argument(
+        "motion",
+        nargs="+",
+        metavar="MOTION",
+        help="AMC, BVH, CSV or NPY files, folders of them or patterns such as '35/*.amc' "
+        "(each file a sequence of one model)",
+    )
     p.add_argument("--asf", metavar="SKEL", help="the ASF skeleton of AMC inputs")
     p.add_argument("--subsample", type=int, default=1, metavar="K", help="keep every K-th frame")
     p.add_argument(

@@ -14,6 +14,7 @@ import hashlib
 import os
 import re
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from .atomic import atomic_path
@@ -143,27 +144,37 @@ def _download(url: str, target: Path, sha256: str | None, progress: bool) -> Non
 
 
 def _parse_trial(trial: str) -> tuple[str, str]:
-    match = re.fullmatch(r"(\d{2,3})_(\d{2})", trial)
+    match = re.fullmatch(r"(\d{2,3})_(\d{2})", trial) if isinstance(trial, str) else None
     if not match:
         raise InputError(f"expected a CMU trial name like '07_01' (subject_trial), got {trial!r}")
     return match.group(1), trial
 
 
 def cmu(
-    trial: str,
+    trial: str | Sequence[str],
     *,
     data_dir: str | Path | None = None,
     cache_dir: str | Path | None = None,
     download: bool = True,
     base_url: str = CMU_BASE_URL,
     progress: bool = True,
-) -> Motion:
-    """The CMU trial ``trial`` (e.g. ``"07_01"``) as a `Motion` at 120 Hz with its skeleton.
+) -> Motion | list[Motion]:
+    """The CMU trial ``trial`` (e.g. ``"07_01"``) as a `Motion` at 120 Hz with its skeleton;
+    for a list of trials (e.g. ``[f"35_{k:02d}" for k in range(1, 27)]``), the list of them.
 
     Looks in ``data_dir`` (default ``$GPDM_CMU_DIR``), then in ``cache_dir/cmu`` (default
     `default_cache_dir`); with ``download`` fetches the missing files from ``base_url``
-    (``{base_url}/{subject}/{trial}.amc`` and ``.../{subject}.asf``) into the cache.
+    (``{base_url}/{subject}/{trial}.amc`` and ``.../{subject}.asf``) into the cache. A list
+    is checked whole (every name) before anything is read or fetched.
     """
+    if not isinstance(trial, str):
+        trials = list(trial)
+        if not trials:
+            raise InputError("expected a CMU trial name or a non-empty list of them, got []")
+        for t in trials:
+            _parse_trial(t)
+        options = dict(data_dir=data_dir, cache_dir=cache_dir, download=download)
+        return [cmu(t, **options, base_url=base_url, progress=progress) for t in trials]
     subject, trial = _parse_trial(trial)
     names = (f"{subject}.asf", f"{trial}.amc")
     data_dir = data_dir if data_dir is not None else os.environ.get("GPDM_CMU_DIR")
