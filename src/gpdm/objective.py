@@ -15,6 +15,10 @@ never cross a sequence boundary. Frames marked missing drop out of ``L_Y`` (N co
 observed frames there) but keep their latent points in ``L_X``. Without dynamics (the GPLVM)
 ``L_X`` is an isotropic unit Gaussian on every latent point.
 
+A sparse model (inducing inputs, `gpdm.sparse`) replaces the Gaussian terms of ``L_Y`` and
+``L_X`` by Titsias's variational bounds, which equal them when the inducing inputs are the
+GPs' inputs; everything else is unchanged.
+
 The terms are named functions: :func:`map_nll` (L_Y), :func:`dynamics_nll` (L_X),
 :func:`hyper_prior` (Σ ln β + Σ ln α) and :func:`w_prior` (L_W), composed by the pure JAX
 :func:`neg_log_posterior_parts`; the checked public entry point is :func:`gpdm.neg_log_posterior`.
