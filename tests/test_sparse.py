@@ -286,3 +286,18 @@ def test_the_jax_factorisation_of_the_gpu_path_equals_lapack_on_cpu(case, monkey
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-10 * float(jnp.abs(a).max()))
     assert float(bad[0]) == np.inf and np.isinf(float(bad[2]))
     assert np.isfinite(float(collapsed[0])) and 0 < float(collapsed[2]) <= 1e-6
+
+
+def test_from_state_builds_a_sparse_model_and_checks_its_inducing_inputs(sparse_model):
+    m = sparse_model
+    values = (m.Y_, m.X_, m.alpha_, m.beta_, m.w_, m.mean_)
+    Y = [y + m.mean_ for y in m.Y_]
+    again = gpdm.GPDM.from_state(Y, *values[1:], inducing_inputs=m.inducing_, inducing=12)
+    assert again.neg_log_posterior() == pytest.approx(m.neg_log_posterior(), rel=1e-12)
+    with pytest.raises(gpdm.InputError, match="needs its inducing inputs"):
+        gpdm.GPDM.from_state(Y, *values[1:], inducing=12)
+    with pytest.raises(gpdm.InputError, match="given for an exact model"):
+        gpdm.GPDM.from_state(Y, *values[1:], inducing_inputs=m.inducing_)
+    with pytest.raises(gpdm.InputError, match=r"U_X: expected 12 finite inducing inputs"):
+        bad = (m.inducing_[0], m.inducing_[1][:5])
+        gpdm.GPDM.from_state(Y, *values[1:], inducing_inputs=bad, inducing=12)

@@ -194,6 +194,7 @@ class GPDM:
         w: ArrayLike,
         mean: ArrayLike | None = None,
         missing: ArrayLike | Sequence[ArrayLike] | None = None,
+        inducing_inputs: tuple[ArrayLike, ArrayLike | None] | None = None,
         **settings,
     ) -> GPDM:
         """A fitted model from given parameters, without optimisation.
@@ -204,6 +205,8 @@ class GPDM:
             alpha, beta, w: hyperparameters (paper order) and channel scales.
             mean: the centring vector ``(D,)``; default the observed frames' column mean.
             missing: missing-frame masks, or None (NaN is fine in missing frames).
+            inducing_inputs: for a sparse model (the setting ``inducing=M``), its inducing
+                inputs ``(U_Y (M, d), U_X (M, order·d) or None)``.
             **settings: constructor settings (``dynamics``, ``order``, ...).
         """
         Xs = as_sequences(X_list, "X_list")
@@ -216,7 +219,15 @@ class GPDM:
         if mean.shape != (Ys[0].shape[1],):
             raise InputError(f"mean: expected {Ys[0].shape[1]} values, got shape {mean.shape}")
         model.state_ = FittedState.build(
-            model.settings(), centre(Ys, masks, mean), Xs, alpha, beta, w, mean, masks
+            model.settings(),
+            centre(Ys, masks, mean),
+            Xs,
+            alpha,
+            beta,
+            w,
+            mean,
+            masks,
+            inducing=inducing_inputs,
         )
         return model
 

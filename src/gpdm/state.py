@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .objective import Structure, evaluate, structure
 from .predict import Predictor, build_predictor
 from .runtime import compute
@@ -129,9 +130,7 @@ class FittedState:
         )
         alpha = frozen(np.ones(0) if s.kernel is None else alpha)
         beta, w, mean = frozen(beta), frozen(w), frozen(mean)
-        if inducing is not None:
-            U_Y, U_X = inducing
-            inducing = (frozen(U_Y), None if s.kernel is None else frozen(U_X))
+        inducing = _checked_inducing(inducing, settings.inducing, X, s)
         if fit is None:
             fit = FitInfo(evaluate(Y, X, alpha, beta, w, s, inducing)[0], frozen(np.zeros(0)))
         Y_obs = np.concatenate(Y)[s.observed_index()]
@@ -172,3 +171,36 @@ class FittedState:
                 if np.array_equal(Y[~mask], Yt[~mask]):
                     return Xt
         return None
+
+
+def _checked_inducing(inducing, M: int | None, X, s: Structure):
+    """Read-only inducing inputs ``(U_Y (M, d), U_X (M, order·d) or None)`` that agree with
+    the setting ``inducing = M`` (None for the exact model, which has none)."""
+    if M is None:
+        if inducing is not None:
+            raise InputError(
+                "inducing inputs were given for an exact model; set inducing=M (their number) "
+                "or leave them out"
+            )
+        return None
+    if inducing is None or len(inducing) != 2:
+        raise InputError(
+            f"inducing={M}: a sparse model needs its inducing inputs (U_Y, U_X): U_Y (M, d) for "
+            "the map and U_X (M, order·d) for the dynamics (None without dynamics)"
+        )
+    d = X[0].shape[1]
+    shapes = {"U_Y": (M, d), "U_X": None if s.kernel is None else (M, s.order * d)}
+    out = []
+    for (name, shape), U in zip(shapes.items(), inducing):
+        if shape is None:
+            out.append(None)
+            continue
+        U = np.asarray(U, dtype=np.float64) if U is not None else None
+        if U is None or U.shape != shape or not np.all(np.isfinite(U)):
+            got = None if U is None else U.shape
+            raise InputError(
+                f"{name}: expected {shape[0]} finite inducing inputs of width "
+                f"{shape[1]} (inducing={M}), got {got}"
+            )
+        out.append(frozen(U))
+    return tuple(out)
