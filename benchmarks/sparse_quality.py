@@ -1,7 +1,8 @@
 """Quality of the sparse GPDM against the exact one: objective, generation, gap filling.
 
 Every model is learned with the constructor's defaults (the default learning, 1000
-iterations) and ``inducing`` = None (exact) or M = 32, 64, 128, on:
+iterations; ``--learning`` picks another) and ``inducing`` = None (exact) or M = 32, 64, 128,
+on:
 
 - **TPAMI Table 2** (`experiments/tpami.py`: the three walkers 35_02, 12_01, 16_15 at 30 Hz,
   ``wang50``, three sequences of one latent space; 31-frame windows of the test trials
@@ -21,7 +22,7 @@ For each sparse model also its objective against the exact model's (relative dif
 final values) and the bound's gap at its own parameters (sparse value minus the exact
 objective there, over the exact objective's magnitude: 0 for a tight bound).
 
-    python benchmarks/sparse_quality.py [--max-iter 1000] [--quick]
+    python benchmarks/sparse_quality.py [--learning balanced] [--max-iter 1000] [--quick]
 """
 
 from __future__ import annotations
@@ -54,11 +55,14 @@ SIZES = (None, 32, 64, 128)
 WALKS_07 = ("07_01", "07_02", "07_05", "07_09", "07_10", "07_11")
 
 
+LEARNING: dict = {}  # the --learning option, as constructor settings
+
+
 def fit(Ys, M, max_iter, **kwargs) -> tuple[gpdm.GPDM, float]:
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gpdm.JitterWarning)
-        model = gpdm.GPDM(inducing=M, max_iter=max_iter).fit(Ys, **kwargs)
+        model = gpdm.GPDM(inducing=M, max_iter=max_iter, **LEARNING).fit(Ys, **kwargs)
     return model, time.perf_counter() - start
 
 
@@ -159,8 +163,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-iter", type=int, default=1000)
     parser.add_argument("--quick", action="store_true", help="20 iterations, a smoke test")
+    parser.add_argument(
+        "--learning", choices=gpdm.settings.LEARNINGS[:3], help="default: the default"
+    )
     args = parser.parse_args()
     max_iter = 20 if args.quick else args.max_iter
+    if args.learning:
+        LEARNING["learning"] = args.learning
+    print(f"learning: {args.learning or gpdm.settings.DEFAULT_LEARNING}")
     table2(max_iter)
     walks(WALKS_07, "subject-07 walks", SIZES, max_iter)
     gap_fill(max_iter)

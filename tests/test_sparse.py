@@ -11,11 +11,9 @@ import pytest
 import gpdm
 from gpdm import io as model_io
 from gpdm.cli import main
-from gpdm.linalg import JitterWarning
 from gpdm.objective import dynamics_data, neg_log_posterior_parts, parts_jit, structure
 from gpdm.predict import build_predictor, dynamics_moments, pairs_nll, reconstruct
 from gpdm.runtime import compute
-from gpdm.state import FittedState
 from gpdm.validate import make_kernel
 
 CASES = {
@@ -51,6 +49,16 @@ def _problem(case: str, masks=None, lengths=(14, 11), balance=1.0, seed=0):
     return jnp.asarray(X), jnp.asarray(Y[s.observed_index()]), alpha, beta, w, s
 
 
+@pytest.fixture
+def no_floor(monkeypatch):
+    """The bound without K_uu's constant jitter (`gpdm.sparse.JITTER_FLOOR`): the algebra
+    alone, exact in the limit to rounding."""
+    monkeypatch.setattr(gpdm.sparse, "JITTER_FLOOR", 0.0)
+    jax.clear_caches()
+    yield
+    jax.clear_caches()
+
+
 def _at_inputs(X, s):
     """Inducing inputs at the GPs' own inputs: the limit where the bound is exact."""
     U_X = None if s.kernel is None else dynamics_data(X, s)[0]
@@ -59,7 +67,7 @@ def _at_inputs(X, s):
 
 @pytest.mark.parametrize("case", list(CASES))
 @compute
-def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case):
+def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case, no_floor):
     masks = [np.arange(14) % 5 == 2, np.zeros(11, bool)]
     X, Y, alpha, beta, w, s = _problem(case, masks=masks, balance=2.5)
     exact = parts_jit(X, alpha, beta, w, Y, s)
@@ -115,9 +123,19 @@ def test_the_gradient_in_the_inducing_inputs_matches_finite_differences():
         np.testing.assert_allclose(float(jnp.sum(grads[which] * direction)), fd, rtol=1e-5)
 
 
+@pytest.mark.parametrize("case", list(CASES))
+@compute
+def test_with_its_constant_jitter_the_objective_is_still_exact_to_1e8(case):
+    masks = [np.arange(14) % 5 == 2, np.zeros(11, bool)]
+    X, Y, alpha, beta, w, s = _problem(case, masks=masks, balance=2.5)
+    exact = float(parts_jit(X, alpha, beta, w, Y, s)["total"])
+    sparse = float(parts_jit(X, alpha, beta, w, Y, s, _at_inputs(X, s))["total"])
+    np.testing.assert_allclose(sparse, exact, rtol=1e-8)
+
+
 @pytest.mark.parametrize("case", ["first order", "second order ard"])
 @compute
-def test_predictions_are_exact_when_the_inducing_inputs_are_the_inputs(case):
+def test_predictions_are_exact_when_the_inducing_inputs_are_the_inputs(case, no_floor):
     X, Y, alpha, beta, w, s = _problem(case)
     mean = np.zeros(Y.shape[1])
     exact = build_predictor(X, Y, alpha, beta, w, mean, s)
@@ -229,24 +247,21 @@ def test_bad_inducing_settings_are_clear_errors(walk, settings, message):
         gpdm.GPDM(max_iter=2, **settings).fit(Y[:60])
 
 
-def test_collapsed_inducing_inputs_get_a_jitter_and_a_warning(sparse_model):
+@compute
+def test_collapsed_inducing_inputs_act_as_one(sparse_model):
+    """Inducing inputs that all coincide make K_uu singular; its constant jitter factorises it
+    and the model is the one with that single inducing input."""
     state = sparse_model.state_
     U_Y, U_X = state.inducing
-    collapsed = (np.repeat(U_Y[:1], len(U_Y), axis=0), U_X)
-    with pytest.warns(JitterWarning, match="jitter"):
-        FittedState.build(
-            state.settings,
-            state.Y,
-            state.X,
-            state.alpha,
-            state.beta,
-            state.w,
-            state.mean,
-            None,
-            state.fit,
-            state.scale,
-            collapsed,
-        )
+    X, Y_obs = np.concatenate(state.X), np.concatenate(state.Y)
+    args = (X, Y_obs, state.alpha, state.beta, state.w, state.mean, state.structure)
+    many = build_predictor(*args, (np.repeat(U_Y[:1], len(U_Y), axis=0), U_X))
+    one = build_predictor(*args, (U_Y[:1], U_X))
+    points = jnp.asarray(X[::7])
+    (mean_one, var_one), (mean_many, var_many) = (reconstruct(p, points) for p in (one, many))
+    np.testing.assert_allclose(mean_many, mean_one, rtol=1e-5, atol=1e-8)
+    # the variance goes through K_uu⁻¹ of condition 1e10 (the jitter): rounding of 1e-6
+    np.testing.assert_allclose(var_many, var_one, rtol=1e-4)
 
 
 def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):

@@ -23,7 +23,11 @@ inducing inputs with the rest cannot overfit them (FITC's heteroscedastic correc
 it reduces to the exact objective in the limit (tested); DTC lacks the trace term that keeps
 ``U`` near the data.
 
-``K_uu`` of inducing inputs that nearly coincide is singular: the factorisation then adds a
+``K_uu`` is singular to rounding whenever inducing inputs lie close compared with the kernel's
+width, so it always carries a jitter of `JITTER_FLOOR` times its mean diagonal: constant, so
+the bound stays smooth (a jitter added only when the factorisation fails makes it jump, and
+L-BFGS then stops early), and small enough that the bound is still exact in the limit to
+1e-8 (tested). Inducing inputs that nearly coincide need more: the factorisation then adds a
 jitter to its diagonal, tenfold from ``1e-10`` up to ``1e-6`` times its mean diagonal (as
 `gpdm.linalg` does for the exact kernels), and reports it; beyond that the value is ``+inf``.
 """
@@ -38,14 +42,16 @@ from jax.scipy.linalg import solve_triangular
 from .linalg import cholesky
 
 LN2PI = math.log(2 * math.pi)
+#: the jitter K_uu always carries, in units of its mean diagonal (module docstring)
+JITTER_FLOOR = 1e-10
 
 
 def _factors(K_uu, K_uf, noise):
     """``(L⁻¹, A, L_B, jitter)`` of the module docstring. ``A = L⁻¹ K_uf / σ`` is a matrix
     product with the explicit ``L⁻¹`` (``M × M``), twice as fast under autodiff as a
     triangular solve with ``n`` right-hand sides."""
-    L, jitter = cholesky(K_uu)
     eye = jnp.eye(K_uu.shape[0], dtype=K_uu.dtype)
+    L, jitter = cholesky(K_uu + (JITTER_FLOOR * jnp.mean(jnp.diag(K_uu))) * eye)
     L_inv = solve_triangular(L, eye, lower=True)
     A = (L_inv @ K_uf) / jnp.sqrt(noise)
     return L_inv, A, jnp.linalg.cholesky(eye + A @ A.T), jitter
