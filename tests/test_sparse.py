@@ -260,8 +260,10 @@ def test_collapsed_inducing_inputs_act_as_one(sparse_model):
     points = jnp.asarray(X[::7])
     (mean_one, var_one), (mean_many, var_many) = (reconstruct(p, points) for p in (one, many))
     np.testing.assert_allclose(mean_many, mean_one, rtol=1e-5, atol=1e-8)
-    # the variance goes through K_uu⁻¹ of condition 1e10 (the jitter): rounding of 1e-6
-    np.testing.assert_allclose(var_many, var_one, rtol=1e-4)
+    # the variance goes through K_uu⁻¹ of condition 1e10 (the jitter): rounding of about
+    # 1e-6 of the prior variance β1 + 1/β3
+    prior = state.beta[0] + 1.0 / state.beta[2]
+    np.testing.assert_allclose(var_many, var_one, rtol=0, atol=1e-5 * prior)
 
 
 def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
