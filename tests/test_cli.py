@@ -349,14 +349,14 @@ def test_progress_bar_in_a_log_prints_tenths():
 
 
 def test_progress_bar_tells_the_time_left(monkeypatch):
-    clock = iter([0.0, 10.0, 20.0])  # start, then 10 s per iteration
+    clock = iter([0.0, 10.0, 20.0])  # start, then 10 s per 40 iterations
     monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
     stream = io.StringIO()
     bar = ProgressBar(400, "fit", stream=stream)
     bar(40, 1.0)
-    assert "40/400  objective 1.0000  10.0 s, at most 15 min 0 s left" in stream.getvalue()
+    assert "40/400  objective 1.0000  10.0 s, at most 1 min 30 s left" in stream.getvalue()
     bar(80, 1.0)
-    assert "at most 13 min 20 s left" in stream.getvalue()
+    assert "at most 1 min 20 s left" in stream.getvalue()
 
 
 # ----------------------------------------------------------------- prediction
