@@ -32,6 +32,7 @@ import numpy as np
 
 JITTER_START = 1e-10
 JITTER_MAX = 1e-6
+LN2PI = math.log(2 * math.pi)
 
 
 class CholeskyError(np.linalg.LinAlgError):
@@ -101,21 +102,28 @@ def cholesky(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``(L, jitter)``: the lower Cholesky factor of ``K + jitter I``, in JAX alone, for the
     smallest jitter of the module docstring that makes it succeed (a NaN factor and
     ``jitter = inf`` when none does). Differentiable in ``K``; the jitter is chosen outside the
-    gradient."""
+    gradient. ``K`` is factorised once when it needs no jitter (almost always); only a failed
+    factorisation starts the search."""
     scale = jnp.mean(jnp.diag(K))
     jitters = scale * jnp.asarray(_JITTERS)
     eye = jnp.eye(K.shape[0], dtype=K.dtype)
     last = len(_JITTERS) - 1
+    L0 = jnp.linalg.cholesky(K)
 
-    def fails(i):
-        L = jnp.linalg.cholesky(jax.lax.stop_gradient(K) + jitters[jnp.minimum(i, last)] * eye)
-        return ~jnp.all(jnp.isfinite(L))
+    def jittered(_):
+        def fails(i):
+            A = jax.lax.stop_gradient(K) + jitters[jnp.minimum(i, last)] * eye
+            return ~jnp.all(jnp.isfinite(jnp.linalg.cholesky(A)))
 
-    i = jax.lax.while_loop(lambda i: (i <= last) & fails(i), lambda i: i + 1, 0)
-    ok = (i <= last) & jnp.isfinite(scale) & (scale > 0)
-    jitter = jnp.where(ok, jitters[jnp.minimum(i, last)], jnp.inf)
-    L = jnp.linalg.cholesky(K + jnp.where(ok, jitter, 0.0) * eye)
-    return jnp.where(ok, L, jnp.nan), jitter
+        i = jax.lax.while_loop(lambda i: (i <= last) & fails(i), lambda i: i + 1, 1)
+        jitter = jnp.where(i <= last, jitters[jnp.minimum(i, last)], jnp.inf)
+        return jnp.linalg.cholesky(K + jnp.where(i <= last, jitter, 0.0) * eye), jitter
+
+    L, jitter = jax.lax.cond(
+        jnp.all(jnp.isfinite(L0)), lambda _: (L0, jnp.zeros((), K.dtype)), jittered, None
+    )
+    ok = jnp.isfinite(jitter) & jnp.isfinite(scale) & (scale > 0)
+    return jnp.where(ok, L, jnp.nan), jnp.where(ok, jitter, jnp.inf)
 
 
 def on_accelerator() -> bool:
@@ -182,7 +190,7 @@ def _nll_forward(K, Z):
     logdet, U, jitter = _logdet_inverse_upper(K)
     # K⁻¹ Z from its upper triangle: (U + Uᵀ - diag U) Z, without forming K⁻¹
     A = U @ Z + U.T @ Z - jnp.diag(U)[:, None] * Z
-    value = 0.5 * n * m * math.log(2 * math.pi) + 0.5 * m * logdet + 0.5 * jnp.sum(Z * A)
+    value = 0.5 * n * m * LN2PI + 0.5 * m * logdet + 0.5 * jnp.sum(Z * A)
     value = jnp.where(jnp.isfinite(logdet), value, jnp.inf)
     return value, (U, A), jitter
 

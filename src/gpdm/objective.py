@@ -38,7 +38,7 @@ import numpy as np
 from . import sparse
 from .errors import InputError
 from .kernels import DynamicsKernel, gemm_sq_dist, map_cross, map_gram
-from .linalg import JITTER_MAX, CholeskyError, JitterWarning, gaussian_nll
+from .linalg import JITTER_MAX, LN2PI, CholeskyError, JitterWarning, gaussian_nll
 from .runtime import compute
 from .validate import (
     as_sequences,
@@ -50,8 +50,6 @@ from .validate import (
     resolve_balance,
     with_masks,
 )
-
-LN2PI = math.log(2 * math.pi)
 
 #: the inducing inputs of a sparse model: ``(U_Y (M, d), U_X (M, order·d) or None)``
 Inducing = tuple[jnp.ndarray, "jnp.ndarray | None"]

@@ -34,27 +34,26 @@ jitter to its diagonal, tenfold from ``1e-10`` up to ``1e-6`` times its mean dia
 
 from __future__ import annotations
 
-import math
-
 import jax.numpy as jnp
 from jax.scipy.linalg import solve_triangular
 
-from .linalg import cholesky
+from .linalg import LN2PI, cholesky
 
-LN2PI = math.log(2 * math.pi)
 #: the jitter K_uu always carries, in units of its mean diagonal (module docstring)
 JITTER_FLOOR = 1e-10
 
 
-def _factors(K_uu, K_uf, noise):
-    """``(L⁻¹, A, L_B, jitter)`` of the module docstring. ``A = L⁻¹ K_uf / σ`` is a matrix
+def _factors(K_uu, K_uf, noise, T):
+    """``(L⁻¹, A, L_B, c, jitter)`` of the module docstring. ``A = L⁻¹ K_uf / σ`` is a matrix
     product with the explicit ``L⁻¹`` (``M × M``), twice as fast under autodiff as a
     triangular solve with ``n`` right-hand sides."""
     eye = jnp.eye(K_uu.shape[0], dtype=K_uu.dtype)
     L, jitter = cholesky(K_uu + (JITTER_FLOOR * jnp.mean(jnp.diag(K_uu))) * eye)
     L_inv = solve_triangular(L, eye, lower=True)
     A = (L_inv @ K_uf) / jnp.sqrt(noise)
-    return L_inv, A, jnp.linalg.cholesky(eye + A @ A.T), jitter
+    L_B = jnp.linalg.cholesky(eye + A @ A.T)
+    c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
+    return L_inv, A, L_B, c, jitter
 
 
 def bound_nll(
@@ -70,8 +69,7 @@ def bound_nll(
         T: targets ``(n, m)``.
     """
     n, m = T.shape
-    _, A, L_B, jitter = _factors(K_uu, K_uf, noise)
-    c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
+    _, A, L_B, c, jitter = _factors(K_uu, K_uf, noise, T)
     logdet = n * jnp.log(noise) + 2.0 * jnp.sum(jnp.log(jnp.diag(L_B)))
     quad = jnp.sum(T * T) / noise - jnp.sum(c * c)
     trace = (trace_ff - noise * jnp.sum(A * A)) / noise
@@ -83,8 +81,7 @@ def posterior(
     K_uu: jnp.ndarray, K_uf: jnp.ndarray, noise: jnp.ndarray, T: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
     """``(C (M, M), a (M, m), jitter)``: the predictor of the module docstring."""
-    L_inv, A, L_B, jitter = _factors(K_uu, K_uf, noise)
-    c = solve_triangular(L_B, A @ T, lower=True) / jnp.sqrt(noise)
+    L_inv, _, L_B, c, jitter = _factors(K_uu, K_uf, noise, T)
     a = L_inv.T @ solve_triangular(L_B.T, c, lower=False)
     B_half = solve_triangular(L_B, L_inv, lower=True)  # L_B⁻¹ L⁻¹
     C = L_inv.T @ L_inv - B_half.T @ B_half

@@ -251,9 +251,11 @@ def from_bvh_motion(
     position channels; folded dof-less joints are restored. A motion that is not on the BVH
     form of ``skeleton`` (or already on ``skeleton``) comes back unchanged.
     """
+    if motion.skeleton is skeleton or _same_form(motion.skeleton, skeleton):
+        return motion  # the usual case: decided before the BVH form is built
     empty = Motion(np.zeros((1, len(skeleton.channels))), skeleton.channels, 1.0, skeleton)
     bvh_skeleton = to_bvh_motion(empty).skeleton
-    if _same_form(motion.skeleton, skeleton) or not _same_form(motion.skeleton, bvh_skeleton):
+    if not _same_form(motion.skeleton, bvh_skeleton):
         return motion
     from scipy.spatial.transform import Rotation  # on first use (0.5 s to import)
 
