@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import gpdm
+from gpdm.scores import near_and_motion
 from gpdm.settings import LEARNINGS
 
 CMU = Path(
@@ -50,24 +51,6 @@ def load_walk(trial: str) -> np.ndarray:
     subject = trial.split("_")[0]
     motion = gpdm.mocap.load_amc(CMU / subject / f"{subject}.asf", CMU / subject / f"{trial}.amc")
     return gpdm.mocap.PoseEncoder(preset="nips62").fit_transform(motion.subsample(2))
-
-
-def steps(P: np.ndarray) -> np.ndarray:
-    """Frame-to-frame distances of poses ``P (T, D)``."""
-    return np.linalg.norm(np.diff(P, axis=0), axis=1)
-
-
-def measure(generated: np.ndarray, Y: np.ndarray) -> dict[str, float]:
-    """``near`` and ``motion`` (module docstring) of ``generated (n, D)`` against ``Y (T, D)``."""
-    nearest = np.sqrt(
-        np.maximum(
-            np.sum(generated**2, 1)[:, None] - 2 * generated @ Y.T + np.sum(Y**2, 1)[None], 0.0
-        )
-    ).min(axis=1)
-    return {
-        "near": float(np.median(nearest) / np.median(steps(Y))),
-        "motion": float(np.mean(steps(generated)) / np.mean(steps(Y))),
-    }
 
 
 def good(m: dict[str, float]) -> bool:
@@ -101,7 +84,7 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
         model = gpdm.GPDM(**settings).fit(Y)
     seconds = time.perf_counter() - start
     return {
-        **measure(generate(model), Y),
+        **near_and_motion(generate(model), Y),
         "converged": bool(model.converged_),
         "at_box": at_box(model),
         "seconds": seconds,
@@ -113,7 +96,8 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
 def baselines(trial: str) -> dict[str, dict[str, float]]:
     Y = load_walk(trial)
     loop = np.concatenate([Y] * (-(-N_STEPS // len(Y))))[N_STEPS - TAIL : N_STEPS]
-    return {"repeat": measure(np.repeat(Y[-1:], TAIL, axis=0), Y), "loop": measure(loop, Y)}
+    repeat = np.repeat(Y[-1:], TAIL, axis=0)
+    return {"repeat": near_and_motion(repeat, Y), "loop": near_and_motion(loop, Y)}
 
 
 def main() -> None:

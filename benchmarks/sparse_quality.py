@@ -45,11 +45,11 @@ sys.path.insert(0, str(ROOT / "experiments"))
 
 import tpami  # noqa: E402  (the experiment's protocol, reused)
 from baselines import rms_error, spline_fill  # noqa: E402
-from generation import measure  # noqa: E402
 
 import gpdm  # noqa: E402
 from gpdm.objective import evaluate  # noqa: E402
 from gpdm.runtime import compute  # noqa: E402
+from gpdm.scores import generation_measure  # noqa: E402
 
 SIZES = (None, 32, 64, 128)
 WALKS_07 = ("07_01", "07_02", "07_05", "07_09", "07_10", "07_11")
@@ -75,8 +75,7 @@ def bound_gap(model: gpdm.GPDM) -> float:
 
 
 def generation(model: gpdm.GPDM, Y: np.ndarray) -> dict[str, float]:
-    X = model.simulate(model.X_[0][-1], 1000)
-    return measure(model.reconstruct(X[-500:])[0], Y)
+    return generation_measure(model, Y, model.X_[0][-1])
 
 
 def name(M) -> str:

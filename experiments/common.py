@@ -19,6 +19,7 @@ import numpy as np
 import gpdm
 from gpdm.atomic import atomic_path, atomic_write
 from gpdm.kernels import TPAMI_ALPHA
+from gpdm.scores import frame_errors, rms  # noqa: F401 (the experiments use common.rms)
 
 ROOT = Path(__file__).resolve().parents[1]
 CMU = Path(os.environ.get("GPDM_CMU_DIR", ROOT.parent / "shared/data/cmu-mocap"))
@@ -59,16 +60,6 @@ def load_trial(trial: str = "07_01", rate_divisor: int = 2):
     motion = gpdm.datasets.cmu(trial, data_dir=CMU, download=False).subsample(rate_divisor)
     encoder = gpdm.mocap.PoseEncoder(preset="nips62")
     return motion, encoder, encoder.fit_transform(motion)
-
-
-def frame_errors(Y_est: np.ndarray, Y_true: np.ndarray) -> np.ndarray:
-    """Euclidean norm of each frame's error over all channels (degrees for angles)."""
-    return np.linalg.norm(np.asarray(Y_est) - np.asarray(Y_true), axis=-1)
-
-
-def rms(errors) -> float:
-    """Root mean square of per-frame errors."""
-    return float(np.sqrt(np.mean(np.square(errors))))
 
 
 def save_figure(fig, name: str) -> Path:

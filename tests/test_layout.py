@@ -37,10 +37,12 @@ LAYERS = (
     "mocap",
     "io",
     "model",
+    "scores",
     "report",
     "files",
     "datasets",
     "plots",
+    "search",
     "cli",
     "__init__",
 )

@@ -1,5 +1,6 @@
-"""The ``gpdm`` command: fit, generate, forecast, fill, plot, animate, info and demo.
+"""The ``gpdm`` command and its subcommands (fit, search, generate, forecast, fill, ...).
 
+Subcommands: fit, fit-each, search, generate, forecast, fill, plot, animate, info, demo.
 Every subcommand has ``--help`` with examples. User errors (a missing or corrupt file, a bad
 option, an unknown extension: `gpdm.errors.InputError`, ``OSError``, a kernel matrix that
 cannot be factorised) end with exit status 2 and one line on stderr, never a traceback;
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import glob
+import json
 import math
 import sys
 import time
@@ -26,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import files, report
+from .atomic import atomic_paths
 from .errors import InputError
 from .files import Output, Source
 from .interrupts import Interrupted, check_interrupted, end_interrupted_command, interrupt_policy
@@ -427,25 +430,160 @@ def _fit(args: argparse.Namespace) -> int:
     sources = _read_sources(motions, asf, args.subsample)
     Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
     masks = _fit_masks(args.missing, Ys, encoder)
-    model, seconds = run_fit(
-        Ys,
-        missing=masks,
-        max_iter=args.max_iter,
-        seed=args.seed,
-        latent_dim=args.latent_dim,
-        dynamics=None if args.dynamics == "none" else args.dynamics,
-        order=args.order,
-        velocity=args.velocity,
-        learning=args.learning,
-        balance=args.balance,
-        fix_dynamics=args.fix_dynamics,
-        hyper_bounds=args.bounds,
-        inducing=args.inducing,
-    )
+    model, seconds = run_fit(Ys, missing=masks, **_settings(args))
     save_model(out, model.state_, encoder, channels, extra={"subsample": args.subsample})
     print(report.fit_summary(model, Ys, seconds))
     print(f"wrote {out}; see it with: gpdm info {out}")
     return 0
+
+
+def _settings(args: argparse.Namespace) -> dict:
+    """The model settings that the options of `_add_model_options` give."""
+    return {
+        "max_iter": args.max_iter,
+        "seed": args.seed,
+        "latent_dim": args.latent_dim,
+        "dynamics": None if args.dynamics == "none" else args.dynamics,
+        "order": args.order,
+        "velocity": args.velocity,
+        "learning": args.learning,
+        "balance": args.balance,
+        "fix_dynamics": args.fix_dynamics,
+        "hyper_bounds": args.bounds,
+        "inducing": args.inducing,
+    }
+
+
+# ----------------------------------------------------------------- fit-each, search
+
+
+def _fit_each(args: argparse.Namespace) -> int:
+    from .io import save_model
+    from .search import fit_each
+
+    motions, asf = _motion_files(args.motion, args.asf)
+    out = _output_folder(args.output)
+    paths = [out / f"{Path(m).stem}.gpdm" for m in motions]
+    _check_outputs(paths, motions, asf)
+    encoded = [
+        _encode([source], args.encoding, args.root_rotation)
+        for source in _read_sources(motions, asf, args.subsample)
+    ]
+    bar = ProgressBar(len(paths), "gpdm fit-each", quantity="objective", early_stop=False)
+    written: list[int] = []
+
+    def done(i: int, model) -> None:  # each model is written as soon as it is fitted
+        _, encoder, channels = encoded[i]
+        save_model(paths[i], model.state_, encoder, channels, extra={"subsample": args.subsample})
+        written.append(i)
+        bar(len(written), model.neg_log_posterior())
+
+    try:
+        fit_each(
+            [e[0][0] for e in encoded],
+            _settings(args),
+            n_jobs=args.jobs,
+            scheduler=args.scheduler,
+            done=done,
+        )
+    finally:
+        bar.close()
+    print(f"wrote {len(paths)} models into {out}/: " + ", ".join(p.name for p in paths))
+    return 0
+
+
+#: what ``gpdm search`` writes into its folder
+SEARCH_OUTPUTS = ("results.csv", "results.md", "scores.png", "best.gpdm")
+
+
+def _search(args: argparse.Namespace) -> int:
+    from matplotlib.figure import Figure
+
+    from . import plots
+    from .io import save_model
+    from .search import search
+
+    motions, asf = _motion_files(args.motion, args.asf)
+    out = _output_folder(args.output)
+    paths = {name: out / name for name in SEARCH_OUTPUTS}
+    _check_outputs(list(paths.values()), motions, asf)
+    grid = dict(_grid_entry(text) for text in args.grid or [])
+    if not grid:
+        raise InputError("--grid: expected at least one, e.g. --grid latent_dim=2,3,4")
+    sources = _read_sources(motions, asf, args.subsample)
+    Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
+    result = search(
+        Ys,
+        grid,
+        validation=args.validation,
+        score=args.score.split(","),
+        horizon=args.horizon,
+        window=args.window,
+        gap=args.gap,
+        settings={k: v for k, v in _settings(args).items() if k not in grid},
+        n_jobs=args.jobs,
+        scheduler=args.scheduler,
+        resume=out / "search.jsonl",
+        progress=True,
+    )
+    fig = Figure(figsize=(3.2 * len(result.names) + 1, 3.6), dpi=100)
+    plots.search_scores(result.records, result.names, result.score, fig)
+    with atomic_paths(list(paths.values())) as (csv_tmp, md_tmp, png_tmp, model_tmp):
+        csv_tmp.write_text(result.to_csv(), encoding="utf-8")
+        md_tmp.write_text(result.to_markdown(), encoding="utf-8")
+        fig.savefig(png_tmp)
+        if result.model is None:
+            raise InputError("every fit of the search failed (see the error column); no model")
+        save_model(
+            model_tmp, result.model.state_, encoder, channels, extra={"subsample": args.subsample}
+        )
+    print(result.to_markdown(), end="")
+    print(f"best by {result.score}: {search_label(result.best)}")
+    print(f"wrote into {out}/: " + ", ".join(SEARCH_OUTPUTS) + " (and search.jsonl, to resume)")
+    return 0
+
+
+def search_label(best: dict | None) -> str:
+    return ", ".join(f"{k}={v}" for k, v in (best or {}).items())
+
+
+def _output_folder(text: str) -> Path:
+    """The folder ``-o`` names, created if missing (an existing file is an error)."""
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file; expected a folder to write into, give another -o")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _grid_entry(text: str) -> tuple[str, list]:
+    """``"latent_dim=2,3"`` → ``("latent_dim", [2, 3])``; values are JSON (numbers, true,
+    false, null, lists) or else text, ``none`` is None; commas inside brackets stay."""
+    name, sep, values = text.partition("=")
+    if not sep or not name.strip() or not values.strip():
+        raise InputError(
+            f"--grid: expected NAME=V1,V2,... such as latent_dim=2,3 or dynamics=rbf,"
+            f"linear+rbf, got {text!r}"
+        )
+    parts, depth, current = [], 0, ""
+    for char in values:
+        depth += (char == "[") - (char == "]")
+        if char == "," and depth == 0:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return name.strip().replace("-", "_"), [_grid_value(v.strip()) for v in [*parts, current]]
+
+
+def _grid_value(text: str):
+    if text.lower() == "none":
+        return None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    return tuple(value) if isinstance(value, list) else value
 
 
 # ----------------------------------------------------------------- generate
@@ -789,6 +927,15 @@ FIT_EXAMPLES = """examples:
   gpdm fit poses.csv --dynamics rbf --order 2 --balance auto --max-iter 500 -o poses.gpdm
   gpdm fit 07_01.amc --asf 07.asf --missing 40:90 -o gappy.gpdm   (frames 0-based, stop excluded)
 """
+FIT_EACH_EXAMPLES = """examples:
+  gpdm fit-each 35/ --subsample 4 --jobs 2 -o models/        (models/35_01.gpdm, ...)
+  gpdm fit-each '07/*.amc' --asf 07.asf --scheduler tcp://host:8786 -o models/
+"""
+SEARCH_EXAMPLES = """examples:
+  gpdm search 07/ --subsample 2 --grid latent_dim=2,3,4 --grid dynamics=linear+rbf,rbf -o sel/
+  gpdm search walk.bvh --grid learning=map,balanced --score fill,forecast --jobs 2 -o sel/
+  gpdm search '35/*.amc' --grid inducing=32,64 --scheduler tcp://host:8786 -o sel/
+"""
 GENERATE_EXAMPLES = """examples:
   gpdm generate walk.gpdm --steps 300 -o new.bvh
   gpdm generate walk.gpdm --steps 200 --start first --method optimize -o new.amc  (+ new.asf)
@@ -831,12 +978,85 @@ def _subparser(sub, name: str, help: str, examples: str, run) -> argparse.Argume
 
 def _add_fit(sub) -> None:
     p = _subparser(sub, "fit", "learn a GPDM from motion files", FIT_EXAMPLES, _fit)
+    _add_model_options(p, "each file a sequence of one model")
+    p.add_argument(
+        "--missing",
+        action="append",
+        metavar="FRAMES",
+        help="missing frames, e.g. 40:90 or 2@10:20 for the second motion (repeatable)",
+    )
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
+
+
+def _add_fit_each(sub) -> None:
+    p = _subparser(
+        sub, "fit-each", "learn one GPDM per motion file, in parallel", FIT_EACH_EXAMPLES, _fit_each
+    )
+    _add_model_options(p, "one model each, with the same settings")
+    _add_engine_options(p)
+    p.add_argument(
+        "-o", "--output", required=True, metavar="DIR", help="folder for the NAME.gpdm files"
+    )
+
+
+def _add_search(sub) -> None:
+    p = _subparser(
+        sub, "search", "fit a grid of settings and pick the best", SEARCH_EXAMPLES, _search
+    )
+    _add_model_options(p, "the sequences of every model; their ends are held out")
+    p.add_argument(
+        "--grid",
+        action="append",
+        metavar="NAME=V1,V2",
+        help="a setting (Python name, e.g. latent_dim, dynamics, order, learning, inducing) "
+        "and its values; repeatable, the grid is every combination",
+    )
+    p.add_argument(
+        "--score",
+        default="forecast",
+        metavar="S1,S2",
+        help="forecast, fill, generation, or several (all reported, the first ranks); "
+        "default forecast",
+    )
+    p.add_argument(
+        "--validation",
+        type=float,
+        default=0.25,
+        metavar="F",
+        help="fraction held out at the end of each sequence (default 0.25)",
+    )
+    p.add_argument("--horizon", type=_count(1), default=8, help="forecast: frames ahead")
+    p.add_argument("--window", type=_count(1), default=10, help="forecast: frames seen")
+    p.add_argument("--gap", type=_count(1), help="fill: missing frames per gap (default 62%%)")
+    _add_engine_options(p)
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="DIR",
+        help="folder for results.csv, results.md, scores.png, best.gpdm (and search.jsonl, "
+        "which a rerun resumes from)",
+    )
+
+
+def _add_engine_options(p) -> None:
+    p.add_argument(
+        "--jobs", type=int, default=1, metavar="N", help="local processes (-1 = one per core)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="a Dask scheduler such as tcp://host:8786 (pip install 'gpdm[dask]'), or ray",
+    )
+
+
+def _add_model_options(p, what: str) -> None:
+    """The inputs and model settings of fit, fit-each and search (`_settings`)."""
     p.add_argument(
         "motion",
         nargs="+",
         metavar="MOTION",
-        help="AMC, BVH, CSV or NPY files, folders of them or patterns such as '35/*.amc' "
-        "(each file a sequence of one model)",
+        help=f"AMC, BVH, CSV or NPY files, folders of them or patterns such as '35/*.amc' ({what})",
     )
     p.add_argument("--asf", metavar="SKEL", help="the ASF skeleton of AMC inputs")
     p.add_argument("--subsample", type=int, default=1, metavar="K", help="keep every K-th frame")
@@ -879,12 +1099,6 @@ def _add_fit(sub) -> None:
         "(default TPAMI's 0.009,0.2,0.001,1e6 for linear+rbf)",
     )
     p.add_argument(
-        "--missing",
-        action="append",
-        metavar="FRAMES",
-        help="missing frames, e.g. 40:90 or 2@10:20 for the second motion (repeatable)",
-    )
-    p.add_argument(
         "--bounds",
         type=_bounds,
         default=(1e-6, 1e6),
@@ -901,7 +1115,6 @@ def _add_fit(sub) -> None:
     )
     p.add_argument("--max-iter", type=int, default=300, metavar="N", help="L-BFGS iterations")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of random choices")
-    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
 
 
 def _add_generate(sub) -> None:
@@ -1000,8 +1213,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"gpdm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_fit, _add_generate, _add_forecast, _add_fill, _add_plot, _add_animate):
+    for add in (_add_fit, _add_fit_each, _add_search, _add_generate, _add_forecast, _add_fill):
         add(sub)
+    _add_plot(sub)
+    _add_animate(sub)
     _add_info(sub)
     _add_demo(sub)
     return parser

@@ -1,4 +1,4 @@
-"""Pictures of a GPDM: latent trajectories, reconstruction variance, objective history, poses.
+"""Pictures of GPDMs: latent trajectories, variance, objective history, poses, search scores.
 
 matplotlib is imported inside the functions, never when gpdm is imported, and no function
 changes matplotlib's global state (style, rcParams, backend). Each plotting function takes an
@@ -178,6 +178,31 @@ def objective_history(history: Sequence[float] | np.ndarray, *, ax: Axes | None 
     ax.set_ylabel(r"$-\ln p(X, \bar\alpha, \bar\beta \mid Y)$")
     ax.grid(alpha=0.3)
     return ax
+
+
+def search_scores(records: Sequence[dict], names: Sequence[str], score: str, fig) -> list:
+    """A search's ``score`` against each setting in ``names``: one panel per setting, one
+    point per fit (a failed fit, NaN, is left out), the best fit as a star.
+
+    ``records`` are `gpdm.search.SearchResult.records`; ``fig`` a matplotlib ``Figure``.
+    Returns the panels' axes.
+    """
+    values = np.array([r.get(score, np.nan) for r in records], dtype=np.float64)
+    finite = np.isfinite(values)
+    best = int(np.nanargmin(values)) if finite.any() else None
+    axes = fig.subplots(1, max(len(names), 1), sharey=True, squeeze=False)[0]
+    for ax, name in zip(axes, names):
+        levels = list(dict.fromkeys(str(r.get(name)) for r in records))
+        x = np.array([levels.index(str(r.get(name))) for r in records], dtype=np.float64)
+        ax.scatter(x[finite], values[finite], color=TRAINING, alpha=0.7)
+        if best is not None:
+            ax.scatter([x[best]], [values[best]], marker="*", s=200, color=GENERATED)
+        ax.set_xticks(range(len(levels)), levels, rotation=30, ha="right")
+        ax.set_xlabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"{score} (lower is better)")
+    fig.tight_layout()
+    return list(axes)
 
 
 # ----------------------------------------------------------------- poses

@@ -11,12 +11,24 @@ class ProgressBar:
     """A one-line progress bar on stderr:
     ``[####----] 120/300  objective -1234.5  2.1 s, at most 3 s left``.
 
+    ``quantity`` names the value shown (the objective of a fit); with ``early_stop`` the time
+    left is an upper bound (a fit may converge before ``total``), else an estimate.
+
     On a terminal the line is rewritten at most every 0.1 s; elsewhere (logs, pipes) a line is
     printed at every tenth of ``total``.
     """
 
-    def __init__(self, total: int, label: str, stream=None, width: int = 24):
+    def __init__(
+        self,
+        total: int,
+        label: str,
+        stream=None,
+        width: int = 24,
+        quantity: str = "objective",
+        early_stop: bool = True,
+    ):
         self.total, self.label, self.width = total, label, width
+        self.quantity, self.early_stop = quantity, early_stop
         self.stream = sys.stderr if stream is None else stream
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.start = time.monotonic()
@@ -41,11 +53,12 @@ class ProgressBar:
         bar = "#" * filled + "-" * (self.width - filled)
         spent = now - self.start
         left = ""
-        if 0 < iteration < self.total:  # at most: the fit may stop early, when it converges
-            left = f", at most {_duration(spent / iteration * (self.total - iteration))} left"
+        if 0 < iteration < self.total:
+            bound = "at most " if self.early_stop else "about "
+            left = f", {bound}{_duration(spent / iteration * (self.total - iteration))} left"
         return (
             f"{self.label} [{bar}] {iteration:>{len(str(self.total))}}/{self.total}  "
-            f"objective {value:.4f}  {spent:.1f} s{left}"
+            f"{self.quantity} {value:.4f}  {spent:.1f} s{left}"
         )
 
     def close(self) -> None:
