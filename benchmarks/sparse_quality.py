@@ -22,7 +22,8 @@ For each sparse model also its objective against the exact model's (relative dif
 final values) and the bound's gap at its own parameters (sparse value minus the exact
 objective there, over the exact objective's magnitude: 0 for a tight bound).
 
-    python benchmarks/sparse_quality.py [--learning balanced] [--max-iter 1000] [--quick]
+    python benchmarks/sparse_quality.py [--learning balanced] [--sparse-method dtc]
+        [--parts table2,walks07,gap,walks35] [--sizes exact,32,64,128] [--max-iter 1000] [--quick]
 """
 
 from __future__ import annotations
@@ -52,17 +53,20 @@ from gpdm.runtime import compute  # noqa: E402
 from gpdm.scores import generation_measure  # noqa: E402
 
 SIZES = (None, 32, 64, 128)
+PARTS = ("table2", "walks07", "gap", "walks35")
 WALKS_07 = ("07_01", "07_02", "07_05", "07_09", "07_10", "07_11")
 
 
 LEARNING: dict = {}  # the --learning option, as constructor settings
+SPARSE: dict = {}  # the --sparse-method option, for the sparse models
 
 
 def fit(Ys, M, max_iter, **kwargs) -> tuple[gpdm.GPDM, float]:
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gpdm.JitterWarning)
-        model = gpdm.GPDM(inducing=M, max_iter=max_iter, **LEARNING).fit(Ys, **kwargs)
+        sparse = {} if M is None else SPARSE
+        model = gpdm.GPDM(inducing=M, max_iter=max_iter, **LEARNING, **sparse).fit(Ys, **kwargs)
     return model, time.perf_counter() - start
 
 
@@ -90,7 +94,7 @@ def cmu(trials, step: int, preset: str):
     return gpdm.mocap.PoseEncoder(preset).fit_transform(motions)
 
 
-def table2(max_iter: int) -> None:
+def table2(max_iter: int, sizes=SIZES) -> None:
     encoder = gpdm.mocap.PoseEncoder("wang50")
     train = tpami.training_data(encoder)
     tests, _ = tpami.test_data(encoder)
@@ -99,7 +103,7 @@ def table2(max_iter: int) -> None:
     spline = tpami.fill_errors(lambda Y, m: spline_fill(np.where(m[:, None], np.nan, Y), m), tests)
     print(f"  k-NN-15 {knn:.2f}, spline {spline['average']:.2f}")
     exact_value = None
-    for M in SIZES:
+    for M in sizes:
         model, seconds = fit(train, M, max_iter)
 
         def fill(Y, mask, model=model):
@@ -110,10 +114,10 @@ def table2(max_iter: int) -> None:
         if M is None:
             exact_value = model.value_
         else:
-            extra = (
-                f", objective {(model.value_ - exact_value) / abs(exact_value):+.2%} of the "
-                f"exact, bound gap {bound_gap(model):.2%}"
-            )
+            if exact_value is not None:
+                change = (model.value_ - exact_value) / abs(exact_value)
+                extra = f", objective {change:+.2%} of the exact"
+            extra += f", bound gap {bound_gap(model):.2%}"
         print(f"  {name(M):<8} fill {error:6.2f}  ({seconds:.0f} s, {model.n_iter_} it{extra})")
 
 
@@ -140,14 +144,14 @@ def walks(trials, label: str, sizes, max_iter: int) -> None:
         )
 
 
-def gap_fill(max_iter: int) -> None:
+def gap_fill(max_iter: int, sizes=SIZES) -> None:
     Y = cmu(["07_01"], 2, "nips62")[0]
     missing = np.zeros(len(Y), bool)
     missing[54:104] = True
     Y_obs = np.where(missing[:, None], np.nan, Y)
     spline = rms_error(spline_fill(Y_obs, missing), Y, missing)
     print(f"§3.4 gap (07_01 at 60 Hz, frames 54-103 missing): spline {spline:.2f}")
-    for M in SIZES:
+    for M in sizes:
         if M is not None and M > (~missing).sum():
             print(f"  {name(M):<8} (more than the {(~missing).sum()} observed frames)")
             continue
@@ -165,16 +169,36 @@ def main() -> None:
     parser.add_argument(
         "--learning", choices=gpdm.settings.LEARNINGS[:3], help="default: the default"
     )
+    parser.add_argument("--sparse-method", choices=gpdm.sparse.SPARSE_METHODS)
+    parser.add_argument(
+        "--parts", default=",".join(PARTS), help=f"some of {','.join(PARTS)} (default all)"
+    )
+    parser.add_argument(
+        "--sizes", help="M values, comma-separated (default 32,64,128; 'exact' for the exact)"
+    )
     args = parser.parse_args()
     max_iter = 20 if args.quick else args.max_iter
     if args.learning:
         LEARNING["learning"] = args.learning
-    print(f"learning: {args.learning or gpdm.settings.DEFAULT_LEARNING}")
-    table2(max_iter)
-    walks(WALKS_07, "subject-07 walks", SIZES, max_iter)
-    gap_fill(max_iter)
-    trials = sorted(p.stem for p in (tpami.common.CMU / "35").glob("35_*.amc"))
-    walks(trials, "subject-35 walk/jog set", SIZES[1:], max_iter)
+    if args.sparse_method:
+        SPARSE["sparse_method"] = args.sparse_method
+    sizes = SIZES
+    if args.sizes:
+        sizes = tuple(None if v == "exact" else int(v) for v in args.sizes.split(","))
+    print(
+        f"learning: {args.learning or gpdm.settings.DEFAULT_LEARNING}; sparse method: "
+        f"{args.sparse_method or gpdm.sparse.DEFAULT_SPARSE_METHOD}"
+    )
+    parts = args.parts.split(",")
+    if "table2" in parts:
+        table2(max_iter, sizes)
+    if "walks07" in parts:
+        walks(WALKS_07, "subject-07 walks", sizes, max_iter)
+    if "gap" in parts:
+        gap_fill(max_iter, sizes)
+    if "walks35" in parts:
+        trials = sorted(p.stem for p in (tpami.common.CMU / "35").glob("35_*.amc"))
+        walks(trials, "subject-35 walk/jog set", [M for M in sizes if M is not None], max_iter)
 
 
 if __name__ == "__main__":

@@ -435,3 +435,28 @@ def test_gpdm_fit_each_writes_one_model_per_file(walks, tmp_path):
         alone = gpdm.GPDM(max_iter=15).fit(Y)
         saved = load_model(out / f"w{seed}.gpdm").state
         np.testing.assert_allclose(saved.X[0], alone.X_[0], rtol=1e-6, atol=1e-8)
+
+
+def test_the_table_and_the_plot_of_a_search():
+    from matplotlib.figure import Figure
+
+    from gpdm.plots import search_scores
+    from gpdm.search import SearchResult
+
+    records = [
+        {"key": "a", "latent_dim": 2, "dynamics": "rbf", "forecast": 3.0},
+        {"key": "b", "latent_dim": 3, "dynamics": "rbf", "forecast": 1.0},
+        {"key": "c", "latent_dim": 3, "dynamics": "linear", "forecast": math.nan},
+    ]
+    result = SearchResult(records, "forecast", ("latent_dim", "dynamics"), {"latent_dim": 3}, None)
+    table = result.table()
+    rows = table.to_dict("records") if hasattr(table, "to_dict") else table
+    assert [list(r) for r in rows] == [["latent_dim", "dynamics", "forecast"]] * 3
+    lines = result.to_markdown().splitlines()
+    assert lines[2] == "| 3 | rbf | **1** |" and lines[-1] == "| 3 | linear | - |"
+    fig = Figure()
+    axes = search_scores(records, result.names, "forecast", fig)
+    assert [ax.get_xlabel() for ax in axes] == ["latent_dim", "dynamics"]
+    points, star = axes[0].collections
+    assert len(points.get_offsets()) == 2  # the failed fit is left out
+    np.testing.assert_allclose(star.get_offsets(), [[1.0, 1.0]])  # latent_dim=3 (x=1), score 1

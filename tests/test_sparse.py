@@ -3,6 +3,8 @@ linear in the frames, and every method of a fitted model."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -99,6 +101,45 @@ def test_fewer_inducing_inputs_bound_the_exact_objective_from_above():
     # anywhere else than at the inputs, but as many: still above
     U = (X + 0.3, Z - 0.2)
     assert float(parts_jit(X, alpha, beta, w, Y, s, U)["total"]) > exact
+
+
+@pytest.mark.parametrize("case", ["first order", "velocity rbf"])
+@compute
+def test_dtc_is_the_bound_less_its_trace_term_and_exact_in_the_limit(case, no_floor):
+    X, Y, alpha, beta, w, s = _problem(case)
+    dtc = dataclasses.replace(s, sparse_method="dtc")
+    exact = parts_jit(X, alpha, beta, w, Y, s)
+    at_inputs = parts_jit(X, alpha, beta, w, Y, dtc, _at_inputs(X, s))
+    for key in ("map", "dynamics", "total"):
+        np.testing.assert_allclose(float(at_inputs[key]), float(exact[key]), rtol=1e-8)
+    Z = dynamics_data(X, s)[0]
+    U = (X[::3] + 0.1, Z[::2] - 0.1)
+    vfe, approx = parts_jit(X, alpha, beta, w, Y, s, U), parts_jit(X, alpha, beta, w, Y, dtc, U)
+
+    def trace_term(K_ff_diag, K_uf, K_uu, noise, m):  # m/(2σ²) tr(K_ff - K_fu K_uu⁻¹ K_uf)
+        Q_diag = np.einsum("if,ij,jf->f", K_uf, np.linalg.inv(K_uu), K_uf)
+        return m / (2 * noise) * np.sum(K_ff_diag - Q_diag)
+
+    X_np, U_Y = np.asarray(X), np.asarray(U[0])
+
+    def K(A, B):  # the map kernel, naively
+        sq = ((A[:, None] - B[None]) ** 2).sum(-1)
+        return float(beta[0]) * np.exp(-0.5 * float(beta[1]) * sq)
+
+    map_trace = trace_term(
+        np.full(len(X_np), float(beta[0])), K(U_Y, X_np), K(U_Y, U_Y), 1 / float(beta[2]), 4
+    )
+    kernel = s.kernel
+    dyn_trace = trace_term(
+        np.asarray(kernel.diag(Z, alpha)),
+        np.asarray(kernel.cross(U[1], Z, alpha)),
+        np.asarray(kernel.cross(U[1], U[1], alpha)),
+        1 / float(alpha[-1]),
+        X.shape[1],
+    )
+    np.testing.assert_allclose(float(vfe["map"] - approx["map"]), map_trace, rtol=1e-7)
+    np.testing.assert_allclose(float(vfe["dynamics"] - approx["dynamics"]), dyn_trace, rtol=1e-7)
+    assert float(approx["total"]) < float(vfe["total"])
 
 
 @compute
@@ -239,6 +280,8 @@ def test_an_older_reader_refuses_a_sparse_model_file(tmp_path, sparse_model, mon
         (dict(inducing=100), "inducing=100: expected at most as many inducing points"),
         (dict(inducing=8, learning="two_stage"), "does not support learning='two_stage'"),
         (dict(inducing=8, w_update="closed_form"), "does not support w_update='closed_form'"),
+        (dict(sparse_method="dtc"), "sparse_method='dtc': applies to a sparse model"),
+        (dict(inducing=8, sparse_method="fitc"), "sparse_method: expected one of 'vfe', 'dtc'"),
     ],
 )
 def test_bad_inducing_settings_are_clear_errors(walk, settings, message):
@@ -273,8 +316,36 @@ def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
     assert main([*argv, "-o", str(tmp_path / "s.gpdm")]) == 0
     assert main(["info", str(tmp_path / "s.gpdm")]) == 0
     out = capsys.readouterr().out
-    assert "GPs: sparse (variational bound), 10 inducing points each" in out
+    assert "GPs: sparse (Titsias's variational bound), 10 inducing points each" in out
     assert main([*argv[:2], "--inducing", "0", "-o", str(tmp_path / "t.gpdm")]) == 2
+    # DTC: the setting reaches the fit, the file and gpdm info
+    assert main([*argv, "--sparse-method", "dtc", "-o", str(tmp_path / "d.gpdm")]) == 0
+    assert main(["info", str(tmp_path / "d.gpdm")]) == 0
+    assert "GPs: sparse (DTC), 10 inducing points each" in capsys.readouterr().out
+    model = gpdm.GPDM.load(tmp_path / "d.gpdm")
+    assert model.settings().sparse == "dtc"
+    state = model.state_
+    settings = {k: v for k, v in state.settings.to_json().items() if k != "latent_dim"}
+    again = gpdm.GPDM.from_state(
+        Y,
+        state.X,
+        state.alpha,
+        state.beta,
+        state.w,
+        inducing_inputs=state.inducing,
+        **settings,
+    )
+    assert again.neg_log_posterior() == pytest.approx(model.neg_log_posterior(), rel=1e-12)
+    vfe = gpdm.GPDM.from_state(
+        Y,
+        state.X,
+        state.alpha,
+        state.beta,
+        state.w,
+        inducing_inputs=state.inducing,
+        **(settings | {"sparse_method": "vfe"}),
+    )
+    assert vfe.neg_log_posterior() > model.neg_log_posterior()  # the trace term, > 0
 
 
 @pytest.mark.parametrize("case", ["first order", "second order ard"])

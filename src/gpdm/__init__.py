@@ -15,6 +15,7 @@ from .errors import InputError, NotFittedError
 from .linalg import CholeskyError, JitterWarning
 from .model import GPDM
 from .objective import neg_log_posterior
+from .search import SearchResult, fit_each, search
 from .settings import Settings
 from .version import __version__
 
@@ -32,11 +33,14 @@ __all__ = [
     "InputError",
     "JitterWarning",
     "NotFittedError",
+    "SearchResult",
     "Settings",
     "__version__",
     "datasets",
+    "fit_each",
     "io",
     "mocap",
     "neg_log_posterior",
     "plots",
+    "search",
 ]

@@ -36,6 +36,7 @@ from .kernels import TPAMI_ALPHA
 from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
 from .settings import HYPER_RANGE, LEARNINGS
+from .sparse import DEFAULT_SPARSE_METHOD, SPARSE_METHODS
 from .validate import check_size
 from .version import __version__
 
@@ -451,6 +452,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "fix_dynamics": args.fix_dynamics,
         "hyper_bounds": args.bounds,
         "inducing": args.inducing,
+        "sparse_method": args.sparse_method,
     }
 
 
@@ -1112,6 +1114,12 @@ def _add_model_options(p, what: str) -> None:
         metavar="M",
         help="a sparse model with M inducing points per GP: time linear in the frames, for "
         "long or many motions (default: the exact model; see docs/sparse.md)",
+    )
+    p.add_argument(
+        "--sparse-method",
+        choices=SPARSE_METHODS,
+        help=f"with --inducing: Titsias's variational bound (vfe) or DTC (default "
+        f"{DEFAULT_SPARSE_METHOD}; docs/sparse.md)",
     )
     p.add_argument("--max-iter", type=int, default=300, metavar="N", help="L-BFGS iterations")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of random choices")

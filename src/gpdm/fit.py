@@ -311,6 +311,7 @@ def learn(
         balance=resolved.balance,
         w_prior_variance=settings.w_prior_variance,
         masks=masks,
+        sparse_method=settings.sparse,
     )
     mean = np.concatenate(Ys)[observed].mean(axis=0)
     Yc = centre(Ys, masks, mean)

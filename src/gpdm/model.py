@@ -70,6 +70,9 @@ class GPDM:
         inducing: None for the exact model, or ``M``: a sparse model whose map and dynamics
             GPs each have ``M`` inducing inputs, learned with X (Titsias's variational bound,
             `gpdm.sparse`; time ``O(N M²)``, memory ``O(N M)``; docs/sparse.md).
+        sparse_method: a sparse model's objective for its GP terms: ``"vfe"``, Titsias's
+            variational bound, or ``"dtc"``, the DTC approximation (docs/sparse.md compares);
+            None: `gpdm.sparse.DEFAULT_SPARSE_METHOD`.
         learning: ``"map"`` (the NIPS paper), ``"balanced"`` (TPAMI's B-GPDM), ``"fixed"``
             (TPAMI's fixed α), or None: the one the options imply (`gpdm.settings`).
         balance: for ``"balanced"``, the factor on the dynamics term (default ``"auto"`` = D/d).

@@ -68,6 +68,8 @@ class Structure:
         w_prior_variance: ``κ²`` of the half-normal prior on each ``w_k``, or None for none.
         observed: indices (into the concatenated frames) of the frames whose poses enter
             ``L_Y``; None means all frames.
+        sparse_method: the objective of a sparse model's GP terms, ``"vfe"`` or ``"dtc"``
+            (`gpdm.sparse.bound_nll`).
     """
 
     lengths: tuple[int, ...]
@@ -77,6 +79,7 @@ class Structure:
     balance: float = 1.0
     w_prior_variance: float | None = 1e6
     observed: tuple[int, ...] | None = None
+    sparse_method: str = "vfe"
 
     @property
     def order(self) -> int:
@@ -152,12 +155,13 @@ def map_nll(
     w: jnp.ndarray,
     Y_obs: jnp.ndarray,
     U: jnp.ndarray | None = None,
+    method: str = "vfe",
 ):
     """``(L_Y, jitter)``: the map term of Eq. 5 (with Eq. 6's kernel) for the observed frames.
 
     ``L_Y = DN/2 ln 2π + D/2 ln|K_Y| + ½ tr(K_Y⁻¹ Y W² Yᵀ) - N Σ ln w_k`` with ``X_obs (N, d)``,
     centred poses ``Y_obs (N, D)`` and channel scales ``w (D,)``. With inducing inputs
-    ``U (M, d)`` the Gaussian term is replaced by its variational bound (`gpdm.sparse`).
+    ``U (M, d)`` the Gaussian term is replaced by its sparse ``method`` (`gpdm.sparse`).
     """
     T = Y_obs * w
     if U is None:
@@ -165,7 +169,7 @@ def map_nll(
     else:
         trace = X_obs.shape[0] * beta[0]
         K_uu, K_uf = map_cross(U, U, beta), map_cross(U, X_obs, beta, gemm_sq_dist)
-        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / beta[2], T)
+        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / beta[2], T, method)
     return value + scale_jacobian(Y_obs.shape[0], w), jitter
 
 
@@ -180,7 +184,8 @@ def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure, U: jnp.ndarra
     ``L_X = d M/2 ln 2π + d/2 ln|K_X| + ½ tr(K_X⁻¹ X_out X_outᵀ) + latent_prior(X)``; without
     dynamics (the GPLVM) only `latent_prior`, a unit Gaussian on every point. Before the
     balance factor. With inducing inputs ``U (M, order·d)`` (in the space of the dynamics
-    inputs) the Gaussian term is replaced by its variational bound (`gpdm.sparse`).
+    inputs) the Gaussian term is replaced by its sparse objective ``s.sparse_method``
+    (`gpdm.sparse`).
     """
     if s.kernel is None:
         return latent_prior(X, s), jnp.zeros(())
@@ -191,7 +196,7 @@ def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure, U: jnp.ndarra
         kernel = s.kernel
         trace = jnp.sum(kernel.diag(Z, alpha))
         K_uu, K_uf = kernel.cross(U, U, alpha), kernel.cross(U, Z, alpha, gemm_sq_dist)
-        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / alpha[-1], X_out)
+        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / alpha[-1], X_out, s.sparse_method)
     return value + latent_prior(X, s), jitter
 
 
@@ -241,7 +246,7 @@ def neg_log_posterior_parts(
     """
     X_obs = X[s.observed_index()] if s.observed is not None else X
     U_Y, U_X = (None, None) if inducing is None else inducing
-    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y)
+    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y, s.sparse_method)
     L_w = w_prior(w, s.w_prior_variance)
     L_dyn, jit_x = dynamics_nll(X, alpha, s, U_X)
     L_hyper = hyper_prior(alpha, beta)
@@ -268,6 +273,7 @@ def structure(
     balance: float,
     w_prior_variance: float | None,
     masks: Sequence[np.ndarray] | None,
+    sparse_method: str = "vfe",
 ) -> Structure:
     """The :class:`Structure` of checked settings and sequence ``lengths`` (and their masks)."""
     observed = None
@@ -281,6 +287,7 @@ def structure(
         balance=float(balance),
         w_prior_variance=w_prior_variance,
         observed=observed,
+        sparse_method=sparse_method,
     )
 
 

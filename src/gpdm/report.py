@@ -23,6 +23,8 @@ def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
 
 
 BETA_NAMES = ("scale", "inverse width", "noise precision")
+#: how `gpdm info` names the sparse objectives (`gpdm.sparse.SPARSE_METHODS`)
+BOUNDS = {"vfe": "Titsias's variational bound", "dtc": "DTC"}
 
 
 def snr_and_length_scales(names: tuple[str, ...], values: np.ndarray) -> tuple[float, list]:
@@ -66,7 +68,8 @@ def format_info(saved, path: str) -> str:
     else:
         kinds = "the map's and the dynamics'" if state.inducing[1] is not None else "the map's"
         lines.append(
-            f"GPs: sparse (variational bound), {len(state.inducing[0])} inducing points each "
+            f"GPs: sparse ({BOUNDS[state.settings.sparse]}), {len(state.inducing[0])} "
+            "inducing points each "
             f"for {kinds} GP"
         )
     fit = meta["fit"]

@@ -288,8 +288,12 @@ def engine(n_jobs: int = 1, scheduler=None) -> Iterator[bool]:
     if scheduler is None:
         if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
             raise InputError(f"n_jobs: expected a number of processes (-1 = all), got {n_jobs!r}")
-        with joblib.parallel_config(backend="loky", n_jobs=n_jobs, inner_max_num_threads=1):
-            yield n_jobs != 1
+        with warnings.catch_warnings():
+            # loky replaces a worker whose memory grew by 300 MB (JAX's compiled functions,
+            # one set per kernel shape) and warns; the fits are unaffected
+            warnings.filterwarnings("ignore", "A worker stopped while some jobs", UserWarning)
+            with joblib.parallel_config(backend="loky", n_jobs=n_jobs, inner_max_num_threads=1):
+                yield n_jobs != 1
         return
     if scheduler == "ray":
         try:
@@ -475,7 +479,7 @@ class SearchResult:
         ranked = sorted(self.records, key=lambda r: _rank(r, self.score))
         lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
         for r in ranked:
-            cells = [_cell(r.get(c)) for c in columns]
+            cells = [_cell(r[c]) if c in r else "" for c in columns]  # another grid's
             i = columns.index(self.score)
             cells[i] = f"**{cells[i]}**" if r is ranked[0] and self.best else cells[i]
             lines.append("| " + " | ".join(cells) + " |")
@@ -555,7 +559,7 @@ def search(
     records = {} if store is None else store.load()
     todo = [(k, c) for k, c in zip(keys, combos) if k not in records]
     name = scoring.names[0]
-    bar = ProgressBar(len(combos), "gpdm search", quantity=f"best {name}", early_stop=False)
+    bar = ProgressBar(len(todo), "gpdm search", quantity=f"best {name}", early_stop=False)
 
     def finished(record: dict) -> None:
         if record["key"] in records:  # a retried fit that had already come back
@@ -564,8 +568,8 @@ def search(
         if store is not None:
             store.append(record)
         if progress:
-            done = [r[name] for r in records.values() if math.isfinite(r[name])]
-            bar(len(records), min(done) if done else math.nan)
+            scored = [r[name] for r in records.values() if math.isfinite(r[name])]
+            bar(len(records) - (len(combos) - len(todo)), min(scored) if scored else math.nan)
 
     try:
         if todo:

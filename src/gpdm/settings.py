@@ -32,6 +32,7 @@ import numpy as np
 
 from .errors import InputError
 from .kernels import DEFAULT_BETA, TPAMI_ALPHA, DynamicsKernel
+from .sparse import DEFAULT_SPARSE_METHOD, SPARSE_METHODS
 from .validate import (
     check_choice,
     check_count,
@@ -74,6 +75,7 @@ class Settings:
     dt: float = 1.0
     ard: bool = False
     inducing: int | None = None
+    sparse_method: str | None = None
     learning: str | None = None
     balance: float | str | None = None
     fix_dynamics: bool | tuple[float, ...] | None = None
@@ -129,6 +131,13 @@ class Settings:
                 f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
             )
         method = self._learning_parts()[0]  # checks learning, balance and fix_dynamics together
+        if self.sparse_method is not None:
+            check_choice(self.sparse_method, SPARSE_METHODS, "sparse_method")
+            if self.inducing is None:
+                raise InputError(
+                    f"sparse_method={self.sparse_method!r}: applies to a sparse model; give "
+                    "inducing=M too, or leave sparse_method out"
+                )
         if self.inducing is not None:
             check_count(self.inducing, "inducing")
             if method == "two_stage" or self.w_update == "closed_form":
@@ -144,6 +153,11 @@ class Settings:
     def kernel(self) -> DynamicsKernel | None:
         """The dynamics kernel, or None for the GPLVM (``dynamics=None``)."""
         return make_kernel(self.dynamics, self.order, self.ard)
+
+    @property
+    def sparse(self) -> str:
+        """The objective of a sparse model's GP terms: ``sparse_method``, else the default."""
+        return self.sparse_method or DEFAULT_SPARSE_METHOD
 
     @property
     def method(self) -> str:

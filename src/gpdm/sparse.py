@@ -41,6 +41,9 @@ from .linalg import LN2PI, cholesky
 
 #: the jitter K_uu always carries, in units of its mean diagonal (module docstring)
 JITTER_FLOOR = 1e-10
+#: the objectives a sparse model can learn with (`bound_nll`), and the default
+SPARSE_METHODS = ("vfe", "dtc")
+DEFAULT_SPARSE_METHOD = "vfe"
 
 
 def _factors(K_uu, K_uf, noise, T):
@@ -57,9 +60,15 @@ def _factors(K_uu, K_uf, noise, T):
 
 
 def bound_nll(
-    K_uu: jnp.ndarray, K_uf: jnp.ndarray, trace_ff: jnp.ndarray, noise: jnp.ndarray, T: jnp.ndarray
+    K_uu: jnp.ndarray,
+    K_uf: jnp.ndarray,
+    trace_ff: jnp.ndarray,
+    noise: jnp.ndarray,
+    T: jnp.ndarray,
+    method: str = "vfe",
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(V, jitter)``: the bound of the module docstring.
+    """``(V, jitter)``: the bound of the module docstring (``method="vfe"``), or DTC's
+    ``-ln N(T | 0, (Q + σ² I) ⊗ I_m)``, the same without the trace term (``"dtc"``).
 
     Args:
         K_uu: noise-free kernel of the inducing inputs ``(M, M)``.
@@ -67,13 +76,15 @@ def bound_nll(
         trace_ff: ``tr K_ff``, the sum of the noise-free kernel's diagonal over the inputs.
         noise: the noise variance ``σ²``.
         T: targets ``(n, m)``.
+        method: ``"vfe"`` or ``"dtc"`` (`SPARSE_METHODS`).
     """
     n, m = T.shape
     _, A, L_B, c, jitter = _factors(K_uu, K_uf, noise, T)
     logdet = n * jnp.log(noise) + 2.0 * jnp.sum(jnp.log(jnp.diag(L_B)))
     quad = jnp.sum(T * T) / noise - jnp.sum(c * c)
-    trace = (trace_ff - noise * jnp.sum(A * A)) / noise
-    value = 0.5 * m * (n * LN2PI + logdet) + 0.5 * quad + 0.5 * m * trace
+    value = 0.5 * m * (n * LN2PI + logdet) + 0.5 * quad
+    if method == "vfe":
+        value = value + 0.5 * m * (trace_ff - noise * jnp.sum(A * A)) / noise
     return jnp.where(jnp.isfinite(jitter) & jnp.isfinite(value), value, jnp.inf), jitter
 
 

@@ -127,6 +127,7 @@ class FittedState:
             balance=resolved.balance,
             w_prior_variance=w_prior_in_data_units(settings.w_prior_variance, scale),
             masks=masks,
+            sparse_method=settings.sparse,
         )
         alpha = frozen(np.ones(0) if s.kernel is None else alpha)
         beta, w, mean = frozen(beta), frozen(w), frozen(mean)
