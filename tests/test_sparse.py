@@ -91,6 +91,7 @@ def test_the_objective_is_exact_when_the_inducing_inputs_are_the_inputs(case, no
 @compute
 def test_fewer_inducing_inputs_bound_the_exact_objective_from_above():
     X, Y, alpha, beta, w, s = _problem("first order")
+    s = dataclasses.replace(s, sparse_method="vfe")  # Titsias's bound (DTC is no bound)
     exact = float(parts_jit(X, alpha, beta, w, Y, s)["total"])
     rng = np.random.default_rng(3)
     Z = dynamics_data(X, s)[0]
@@ -107,7 +108,7 @@ def test_fewer_inducing_inputs_bound_the_exact_objective_from_above():
 @compute
 def test_dtc_is_the_bound_less_its_trace_term_and_exact_in_the_limit(case, no_floor):
     X, Y, alpha, beta, w, s = _problem(case)
-    dtc = dataclasses.replace(s, sparse_method="dtc")
+    s, dtc = (dataclasses.replace(s, sparse_method=m) for m in ("vfe", "dtc"))
     exact = parts_jit(X, alpha, beta, w, Y, s)
     at_inputs = parts_jit(X, alpha, beta, w, Y, dtc, _at_inputs(X, s))
     for key in ("map", "dynamics", "total"):
@@ -309,6 +310,24 @@ def test_collapsed_inducing_inputs_act_as_one(sparse_model):
     np.testing.assert_allclose(var_many, var_one, rtol=0, atol=1e-5 * prior)
 
 
+def test_the_sparse_method_is_stored_resolved_and_older_files_mean_the_bound():
+    assert gpdm.Settings(inducing=8).sparse_method == gpdm.sparse.DEFAULT_SPARSE_METHOD == "dtc"
+    assert gpdm.Settings().sparse_method is None  # an exact model has none
+    # a sparse model saved before sparse_method existed learned with Titsias's bound
+    assert gpdm.Settings.from_json({"inducing": 8}).sparse_method == "vfe"
+    assert gpdm.Settings.from_json({"inducing": 8, "sparse_method": "dtc"}).sparse == "dtc"
+
+
+def test_a_dtc_model_with_a_long_gap_falls_back_to_an_exact_first_stage(walk):
+    # the first stage (every second frame) has fewer frames than inducing points: exact
+    Y, _ = walk
+    missing = np.zeros(len(Y), bool)
+    missing[30:60] = True
+    model = gpdm.GPDM(inducing=40, sparse_method="dtc", max_iter=5).fit(Y, missing=missing)
+    assert model.settings().sparse == "dtc" and len(model.inducing_[0]) == 40
+    assert np.all(np.isfinite(model.fill_missing(Y, missing)))
+
+
 def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
     Y, _ = walk
     np.savetxt(tmp_path / "walk.csv", Y, delimiter=",")
@@ -316,14 +335,14 @@ def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
     assert main([*argv, "-o", str(tmp_path / "s.gpdm")]) == 0
     assert main(["info", str(tmp_path / "s.gpdm")]) == 0
     out = capsys.readouterr().out
-    assert "GPs: sparse (Titsias's variational bound), 10 inducing points each" in out
+    assert "GPs: sparse (DTC), 10 inducing points each" in out
     assert main([*argv[:2], "--inducing", "0", "-o", str(tmp_path / "t.gpdm")]) == 2
-    # DTC: the setting reaches the fit, the file and gpdm info
-    assert main([*argv, "--sparse-method", "dtc", "-o", str(tmp_path / "d.gpdm")]) == 0
-    assert main(["info", str(tmp_path / "d.gpdm")]) == 0
-    assert "GPs: sparse (DTC), 10 inducing points each" in capsys.readouterr().out
-    model = gpdm.GPDM.load(tmp_path / "d.gpdm")
-    assert model.settings().sparse == "dtc"
+    # Titsias's bound: the setting reaches the fit, the file and gpdm info
+    assert main([*argv, "--sparse-method", "vfe", "-o", str(tmp_path / "v.gpdm")]) == 0
+    assert main(["info", str(tmp_path / "v.gpdm")]) == 0
+    assert "GPs: sparse (Titsias's variational bound), 10 inducing" in capsys.readouterr().out
+    model = gpdm.GPDM.load(tmp_path / "s.gpdm")
+    assert model.settings().sparse_method == "dtc"  # stored resolved
     state = model.state_
     settings = {k: v for k, v in state.settings.to_json().items() if k != "latent_dim"}
     again = gpdm.GPDM.from_state(
@@ -336,7 +355,7 @@ def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
         **settings,
     )
     assert again.neg_log_posterior() == pytest.approx(model.neg_log_posterior(), rel=1e-12)
-    vfe = gpdm.GPDM.from_state(
+    vfe = gpdm.GPDM.from_state(  # the same parameters under Titsias's bound
         Y,
         state.X,
         state.alpha,

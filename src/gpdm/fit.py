@@ -504,8 +504,9 @@ def _first_stage(settings, Ys, masks, X_init, progress, callback) -> FittedState
     pairs = sum(len(a) - settings.order for a in sub)
     M = settings.inducing
     sparse_first = M is not None and M <= min(n_obs, pairs if settings.dynamics else n_obs)
+    exact = {} if sparse_first else {"inducing": None, "sparse_method": None}
     return learn(
-        settings.replace(two_stage_gaps=False, inducing=M if sparse_first else None),
+        settings.replace(two_stage_gaps=False, **exact),
         sub,
         sub_masks,
         X_init=sub_init,

@@ -69,7 +69,7 @@ class Structure:
         observed: indices (into the concatenated frames) of the frames whose poses enter
             ``L_Y``; None means all frames.
         sparse_method: the objective of a sparse model's GP terms, ``"vfe"`` or ``"dtc"``
-            (`gpdm.sparse.bound_nll`).
+            (`gpdm.sparse.sparse_nll`).
     """
 
     lengths: tuple[int, ...]
@@ -79,7 +79,7 @@ class Structure:
     balance: float = 1.0
     w_prior_variance: float | None = 1e6
     observed: tuple[int, ...] | None = None
-    sparse_method: str = "vfe"
+    sparse_method: str = sparse.DEFAULT_SPARSE_METHOD
 
     @property
     def order(self) -> int:
@@ -155,7 +155,7 @@ def map_nll(
     w: jnp.ndarray,
     Y_obs: jnp.ndarray,
     U: jnp.ndarray | None = None,
-    method: str = "vfe",
+    method: str = sparse.DEFAULT_SPARSE_METHOD,
 ):
     """``(L_Y, jitter)``: the map term of Eq. 5 (with Eq. 6's kernel) for the observed frames.
 
@@ -169,7 +169,7 @@ def map_nll(
     else:
         trace = X_obs.shape[0] * beta[0]
         K_uu, K_uf = map_cross(U, U, beta), map_cross(U, X_obs, beta, gemm_sq_dist)
-        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / beta[2], T, method)
+        value, jitter = sparse.sparse_nll(K_uu, K_uf, trace, 1.0 / beta[2], T, method)
     return value + scale_jacobian(Y_obs.shape[0], w), jitter
 
 
@@ -196,7 +196,9 @@ def dynamics_nll(X: jnp.ndarray, alpha: jnp.ndarray, s: Structure, U: jnp.ndarra
         kernel = s.kernel
         trace = jnp.sum(kernel.diag(Z, alpha))
         K_uu, K_uf = kernel.cross(U, U, alpha), kernel.cross(U, Z, alpha, gemm_sq_dist)
-        value, jitter = sparse.bound_nll(K_uu, K_uf, trace, 1.0 / alpha[-1], X_out, s.sparse_method)
+        value, jitter = sparse.sparse_nll(
+            K_uu, K_uf, trace, 1.0 / alpha[-1], X_out, s.sparse_method
+        )
     return value + latent_prior(X, s), jitter
 
 
@@ -273,7 +275,7 @@ def structure(
     balance: float,
     w_prior_variance: float | None,
     masks: Sequence[np.ndarray] | None,
-    sparse_method: str = "vfe",
+    sparse_method: str = sparse.DEFAULT_SPARSE_METHOD,
 ) -> Structure:
     """The :class:`Structure` of checked settings and sequence ``lengths`` (and their masks)."""
     observed = None

@@ -131,6 +131,8 @@ class Settings:
                 f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
             )
         method = self._learning_parts()[0]  # checks learning, balance and fix_dynamics together
+        if self.inducing is not None and self.sparse_method is None:  # stored as resolved
+            object.__setattr__(self, "sparse_method", DEFAULT_SPARSE_METHOD)
         if self.sparse_method is not None:
             check_choice(self.sparse_method, SPARSE_METHODS, "sparse_method")
             if self.inducing is None:
@@ -156,7 +158,8 @@ class Settings:
 
     @property
     def sparse(self) -> str:
-        """The objective of a sparse model's GP terms: ``sparse_method``, else the default."""
+        """The objective of a sparse model's GP terms (the default for an exact model, where
+        it is not used)."""
         return self.sparse_method or DEFAULT_SPARSE_METHOD
 
     @property
@@ -273,12 +276,15 @@ class Settings:
         settings of their time (no learning, bounds or tolerances): those load with the
         defaults of today, and ``learning`` follows from their ``balance`` and
         ``fix_dynamics`` as for ``learning=None``; ``fix_dynamics=False`` meant "learn α".
+        Sparse models saved before ``sparse_method`` existed learned with Titsias's bound.
         """
         if not isinstance(data, dict):
             raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
         values = dict(data)
         if values.get("fix_dynamics") is False:
             values["fix_dynamics"] = None
+        if values.get("inducing") is not None and "sparse_method" not in values:
+            values["sparse_method"] = "vfe"
         return settings_from(values)
 
 

@@ -1,4 +1,4 @@
-"""Inducing-point GPs: Titsias's collapsed variational bound and its predictor, in JAX alone.
+"""Inducing-point GPs: Titsias's collapsed bound, DTC, and their predictor, in JAX alone.
 
 For a GP term of the GPDM with inputs ``F (n, w)``, targets ``T (n, m)`` (columns independent
 under one kernel ``k``), noise variance ``σ²`` and ``M`` inducing inputs ``U (M, w)``, let
@@ -18,10 +18,13 @@ Its posterior predicts at new inputs with mean ``k(z, U) a``, ``a = L⁻ᵀ L_B�
 the form of the exact GP's ``K⁻¹ T`` and ``K⁻¹`` (`gpdm.predict.GPCache`), which it equals for
 ``U = F``.
 
-Why this bound rather than FITC or DTC: it is a bound on the exact term, so learning the
-inducing inputs with the rest cannot overfit them (FITC's heteroscedastic correction can), and
-it reduces to the exact objective in the limit (tested); DTC lacks the trace term that keeps
-``U`` near the data.
+DTC (``method="dtc"``) is ``-ln N(T | 0, (Q + σ² I) ⊗ I_m)``: ``V`` without its trace
+term, so at most ``V`` and not a bound; exact in the limit as well (there ``tr Q = tr K_ff``);
+its predictor is the same. The default, `DEFAULT_SPARSE_METHOD`, is DTC, chosen by measurement
+(docs/sparse.md): under MAP learning the trace term lets the map's noise go to zero once its
+kernel is wide enough for ``Q ≈ K_ff``, and the fills of new sequences were then 5-20 times
+worse than the exact model's at M ≤ 64 (DTC: within 3% at M = 64); under balanced learning the
+two were within a few percent of each other. FITC was not measured.
 
 ``K_uu`` is singular to rounding whenever inducing inputs lie close compared with the kernel's
 width, so it always carries a jitter of `JITTER_FLOOR` times its mean diagonal: constant, so
@@ -41,9 +44,9 @@ from .linalg import LN2PI, cholesky
 
 #: the jitter K_uu always carries, in units of its mean diagonal (module docstring)
 JITTER_FLOOR = 1e-10
-#: the objectives a sparse model can learn with (`bound_nll`), and the default
+#: the objectives a sparse model can learn with (`sparse_nll`), and the default
 SPARSE_METHODS = ("vfe", "dtc")
-DEFAULT_SPARSE_METHOD = "vfe"
+DEFAULT_SPARSE_METHOD = "dtc"
 
 
 def _factors(K_uu, K_uf, noise, T):
@@ -59,13 +62,13 @@ def _factors(K_uu, K_uf, noise, T):
     return L_inv, A, L_B, c, jitter
 
 
-def bound_nll(
+def sparse_nll(
     K_uu: jnp.ndarray,
     K_uf: jnp.ndarray,
     trace_ff: jnp.ndarray,
     noise: jnp.ndarray,
     T: jnp.ndarray,
-    method: str = "vfe",
+    method: str = DEFAULT_SPARSE_METHOD,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``(V, jitter)``: the bound of the module docstring (``method="vfe"``), or DTC's
     ``-ln N(T | 0, (Q + σ² I) ⊗ I_m)``, the same without the trace term (``"dtc"``).
