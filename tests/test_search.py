@@ -174,6 +174,16 @@ def test_held_out_sequences_and_a_score_of_ones_own(Y):
         assert record["last_pose_error"] == pytest.approx(last_pose_error(model, [Y[35:]]))
     # refitted on all the data: the training sequence and the held-out one
     assert [len(X) for X in result.model.X_] == [35, 15]
+    # a grid value replaces a common setting of the same name
+    again = search(
+        Y[:35],
+        {"latent_dim": [2]},
+        validation=[Y[35:]],
+        score=last_pose_error,
+        settings=BASE | {"latent_dim": 3},
+    )
+    assert again.records[0]["last_pose_error"] == result.records[0]["last_pose_error"]
+    assert again.model.latent_dim == 2
 
 
 def test_a_failed_fit_is_recorded_and_ranked_last(Y, monkeypatch):

@@ -267,7 +267,7 @@ def _fit_and_score(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            model = GPDM(**base, **combo).fit(list(split.train))
+            model = GPDM(**{**base, **combo}).fit(list(split.train))
             record.update(converged=bool(model.converged_), n_iter=model.n_iter_)
             record.update(_scores(model, split, scoring))
         except FIT_ERRORS as exc:
@@ -532,7 +532,8 @@ def search(
             mean-prediction from each training sequence's end: ``max(near/2, |ln motion| /
             ln(4/3))``, at most 1 when good), a function ``(model, held-out sequences) ->
             float``, or a list of them: all are computed, the first ranks (lower is better).
-        settings: settings common to every grid point (e.g. ``{"max_iter": 300}``).
+        settings: settings common to every grid point (e.g. ``{"max_iter": 300}``); the
+            grid's values replace them.
         n_jobs: local worker processes (1 = this process, -1 = one per core).
         scheduler: a Dask ``distributed.Client``, its address, or ``"ray"``; then the fits
             run there and ``n_jobs`` is not used.
@@ -587,9 +588,7 @@ def search(
         best = {k: winner[k] for k in combos[ordered.index(winner)]}
     model = None
     if refit and best is not None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = GPDM(**base, **best).fit(list(split.every))
+        model = GPDM(**{**base, **best}).fit(list(split.every))
     names = tuple(dict.fromkeys(k for c in combos for k in c))
     return SearchResult(ordered, name, names, best, model)
 
