@@ -8,7 +8,12 @@ to poses (`GPDM.reconstruct`) and, over the last 500 poses:
 - ``near``: the median over those poses of the distance to the nearest training pose, over the
   median training frame-to-frame distance (good: <= 2; large: it left the data);
 - ``motion``: the mean generated frame-to-frame distance over the mean training one (good:
-  0.75-1.33; about 0: it froze; large: it races).
+  0.75-1.33; about 0: it froze; large: it races);
+- ``own`` (not part of the verdict): the same generated distance over the mean frame-to-frame
+  distance of the map's mean at the training latents, the model's own reconstruction of the
+  training motion. Most of a raw CMU step is frame-level jitter that a smoothing map leaves
+  out (docs/research/default-learning.md, R3.2), so ``own`` separates "walks at the data's
+  speed" from "reproduces the jitter".
 
 Distances are Euclidean over all channels, in data units. Each row also says whether the fit
 converged, whether a learned hyperparameter ended at the box, its seconds and iterations.
@@ -83,8 +88,11 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
         warnings.simplefilter("ignore", gpdm.JitterWarning)
         model = gpdm.GPDM(**settings).fit(Y)
     seconds = time.perf_counter() - start
+    generated = generate(model)
+    own = np.linalg.norm(np.diff(model.reconstruct(model.X_[0])[0], axis=0), axis=1).mean()
     return {
-        **near_and_motion(generate(model), Y),
+        **near_and_motion(generated, Y),
+        "own": float(np.linalg.norm(np.diff(generated, axis=0), axis=1).mean() / own),
         "converged": bool(model.converged_),
         "at_box": at_box(model),
         "seconds": seconds,
@@ -122,13 +130,16 @@ def main() -> None:
             )
             cells.append(
                 f"{r['near']:.2f} / {r['motion']:.2f}{' ✓' if good(r) else ''} "
-                f"({r['seconds']:.0f} s, {r['n_iter']} it{flags})"
+                f"(own {r['own']:.2f}; {r['seconds']:.0f} s, {r['n_iter']} it{flags})"
             )
         base = baselines(trial)
         cells += [f"{b['near']:.2f} / {b['motion']:.2f}" for b in base.values()]
         print(f"| {trial} | {frames} | " + " | ".join(cells) + " |", flush=True)
     print()
-    print("cells: near / motion (✓ good: near <= 2, motion 0.75-1.33), fit seconds, iterations;")
+    print(
+        "cells: near / motion (✓ good: near <= 2, motion 0.75-1.33), own (motion over the "
+        "model's reconstruction), fit seconds, iterations;"
+    )
     print("nc = not converged (max_iter reached); box: hyperparameters at the box")
     for learning, n in totals.items():
         print(f"{learning}: good on {n} of {len(walks)} walks")
