@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpdm.init import gaps, interpolate_in_time
+from gpdm.scores import frame_errors, rms
 
 
 def spline_fill(Y: np.ndarray, missing: np.ndarray) -> np.ndarray:
@@ -87,5 +88,4 @@ def knn_fill(Y: np.ndarray, missing: np.ndarray, context: int = 4) -> tuple[np.n
 
 def rms_error(Y_est: np.ndarray, Y_true: np.ndarray, missing: np.ndarray) -> float:
     """RMS over the missing frames of the per-frame Euclidean error (data units)."""
-    err = np.linalg.norm(Y_est[missing] - Y_true[missing], axis=1)
-    return float(np.sqrt(np.mean(err**2)))
+    return rms(frame_errors(Y_est[missing], Y_true[missing]))

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import gpdm
-from gpdm.scores import near_and_motion
+from gpdm.scores import frame_steps, mean_generation, near_and_motion
 from gpdm.settings import LEARNINGS
 
 CMU = Path(
@@ -72,12 +72,6 @@ def at_box(model: gpdm.GPDM) -> list[str]:
     return [n for n, v in zip(names, values) if v <= low * 1.001 or v >= high / 1.001]
 
 
-def generate(model: gpdm.GPDM) -> np.ndarray:
-    """The last `TAIL` poses of an `N_STEPS` mean-prediction from the last training point."""
-    X = model.simulate(model.X_[0][-1], N_STEPS)
-    return model.reconstruct(X[-TAIL:])[0]
-
-
 def run(trial: str, learning: str, max_iter: int | None) -> dict:
     Y = load_walk(trial)
     settings = {} if learning == "default" else {"learning": learning}
@@ -88,11 +82,11 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
         warnings.simplefilter("ignore", gpdm.JitterWarning)
         model = gpdm.GPDM(**settings).fit(Y)
     seconds = time.perf_counter() - start
-    generated = generate(model)
-    own = np.linalg.norm(np.diff(model.reconstruct(model.X_[0])[0], axis=0), axis=1).mean()
+    generated = mean_generation(model, model.X_[0][-1], N_STEPS, TAIL)
+    own = frame_steps(model.reconstruct(model.X_[0])[0]).mean()
     return {
         **near_and_motion(generated, Y),
-        "own": float(np.linalg.norm(np.diff(generated, axis=0), axis=1).mean() / own),
+        "own": float(frame_steps(generated).mean() / own),
         "converged": bool(model.converged_),
         "at_box": at_box(model),
         "seconds": seconds,

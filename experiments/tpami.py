@@ -40,6 +40,7 @@ from matplotlib.figure import Figure
 
 import gpdm
 from gpdm.init import interpolate_in_time
+from gpdm.scores import fill_error
 from gpdm.settings import DEFAULT_LEARNING, LEARNINGS
 
 #: training trials and their frames (1-based, inclusive)
@@ -47,7 +48,6 @@ TRAIN = {"35_02": (55, 338), "12_01": (22, 328), "16_15": (62, 342)}
 TEST_HERE = ("35_03", "12_02", "07_01", "07_02")
 TEST_ELSEWHERE = ("16_21", "12_03", "08_01", "08_02")
 GAP, CONTEXT, K = 31, 3, 15
-WINDOWS = range(5, 17)  # k: frames k..k+30 (1-based) missing
 
 
 def motion(trial: str, download: bool = False) -> gpdm.mocap.Motion:
@@ -87,21 +87,11 @@ def knn_fill(train: list[np.ndarray], Y: np.ndarray, mask: np.ndarray, k: int = 
     return out
 
 
-def window_mask(n: int, k: int) -> np.ndarray:
-    mask = np.zeros(n, bool)
-    mask[k - 1 : k - 1 + GAP] = True
-    return mask
-
-
 def fill_errors(fill, tests: dict[str, np.ndarray]) -> dict[str, float]:
-    """Table 2's error of ``fill(Y, mask)`` per test trial, and their average."""
-    out = {}
-    for trial, Y in tests.items():
-        errors = []
-        for k in WINDOWS:
-            mask = window_mask(len(Y), k)
-            errors.append(common.rms(common.frame_errors(fill(Y, mask)[mask], Y[mask])))
-        out[trial] = float(np.mean(errors))
+    """Table 2's error of ``fill(Y, mask)`` per test trial, and their average: on the 50
+    frames of a trial, `gpdm.scores.fill_positions` places the 31-frame gap at frames
+    k..k+30 for k = 5..16 (1-based), TPAMI's 12 windows."""
+    out = {trial: fill_error(fill, Y, GAP) for trial, Y in tests.items()}
     out["average"] = float(np.mean([out[t] for t in tests]))
     return out
 

@@ -83,7 +83,7 @@ def test_forecast_and_fill_errors_equal_naive_loops(Y):
         mask[k : k + 5] = True
         filled = model.fill_missing(segment, mask)
         errs.append(np.sqrt(np.mean(np.sum((filled[mask] - segment[mask]) ** 2, 1))))
-    assert scores.fill_error(model, segment, 5) == pytest.approx(np.mean(errs))
+    assert scores.fill_error(model.fill_missing, segment, 5) == pytest.approx(np.mean(errs))
 
 
 # ----------------------------------------------------------------- grid and checks
@@ -147,7 +147,9 @@ def test_search_scores_every_setting_as_a_direct_fit_does(Y):
         model = gpdm.GPDM(**BASE, **combo).fit(split.train[0])
         starts = scores.forecast_starts(len(Y), 38, 8, 10)
         assert record["forecast"] == pytest.approx(scores.forecast_error(model, Y, starts, 8, 10))
-        assert record["fill"] == pytest.approx(scores.fill_error(model, split.held_out[0], 4))
+        assert record["fill"] == pytest.approx(
+            scores.fill_error(model.fill_missing, split.held_out[0], 4)
+        )
         g = scores.generation_measure(model, split.train[0], model.X_[0][-1:])
         assert record["generation"] == pytest.approx(g["generation"])
         assert record["n_iter"] == model.n_iter_ and record["error"] == ""

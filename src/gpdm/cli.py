@@ -464,7 +464,7 @@ def _fit_each(args: argparse.Namespace) -> int:
     from .search import fit_each
 
     motions, asf = _motion_files(args.motion, args.asf)
-    out = _output_folder(args.output)
+    out = _output_folder(args.output, "gpdm fit-each")
     paths = [out / f"{Path(m).stem}.gpdm" for m in motions]
     _check_outputs(paths, motions, asf)
     encoded = [
@@ -503,10 +503,10 @@ def _search(args: argparse.Namespace) -> int:
 
     from . import plots
     from .io import save_model
-    from .search import search
+    from .search import label, search
 
     motions, asf = _motion_files(args.motion, args.asf)
-    out = _output_folder(args.output)
+    out = _output_folder(args.output, "gpdm search")
     paths = {name: out / name for name in SEARCH_OUTPUTS}
     _check_outputs(list(paths.values()), motions, asf)
     grid = dict(_grid_entry(text) for text in args.grid or [])
@@ -540,20 +540,17 @@ def _search(args: argparse.Namespace) -> int:
             model_tmp, result.model.state_, encoder, channels, extra={"subsample": args.subsample}
         )
     print(result.to_markdown(), end="")
-    print(f"best by {result.score}: {search_label(result.best)}")
+    print(f"best by {result.score}: {label(result.best or {})}")
     print(f"wrote into {out}/: " + ", ".join(SEARCH_OUTPUTS) + " (and search.jsonl, to resume)")
     return 0
 
 
-def search_label(best: dict | None) -> str:
-    return ", ".join(f"{k}={v}" for k, v in (best or {}).items())
-
-
-def _output_folder(text: str) -> Path:
-    """The folder ``-o`` names, created if missing (an existing file is an error)."""
+def _output_folder(text: str, who: str) -> Path:
+    """The folder ``-o`` names, created if missing (an existing file is an error naming
+    ``who`` writes there)."""
     out = Path(text)
     if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: is a file; expected a folder to write into, give another -o")
+        raise InputError(f"{out}: is a file; {who} writes into a folder, give another -o")
     out.mkdir(parents=True, exist_ok=True)
     return out
 
@@ -881,10 +878,7 @@ def _demo(args: argparse.Namespace) -> int:
     from .io import save_model
     from .mocap import PoseEncoder
 
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: is a file; the demo writes into a folder, give another -o")
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_folder(args.output, "the demo")
     paths = {name: out / name for name in ("walk.gpdm", "generated.bvh", "walk.gif", "latent.png")}
     _check_outputs(list(paths.values()), args.amc, args.asf)
     motion, description = _demo_motion(args)

@@ -5,9 +5,9 @@
   mean-predicts ``horizon`` frames; the error is the Euclidean norm over the channels of the
   pose predicted for t + horizon, RMS over the starts.
 - `fill_error` (the §3.4 / TPAMI Table 2 protocol): in a held-out segment, a gap of ``gap``
-  frames is missing at each of several positions and filled (`GPDM.fill_missing`, the segment
-  a new sequence); the error is the RMS over the gap's frames of each frame's Euclidean norm,
-  averaged over the positions.
+  frames is missing at each of several positions and filled (by `GPDM.fill_missing`, the
+  segment a new sequence, or by any other fill such as a baseline's); the error is the RMS
+  over the gap's frames of each frame's Euclidean norm, averaged over the positions.
 - `generation_measure` (issue 11's measure): mean-predict ``n_steps`` from a sequence's last
   latent point and map the last ``tail`` points to poses. ``near`` is the median distance of
   those poses to the nearest training pose over the median training frame-to-frame distance,
@@ -94,21 +94,24 @@ def fill_positions(T: int, gap: int) -> list[int]:
     return sorted({round(k) for k in np.linspace(FILL_MARGIN, last, FILL_POSITIONS)})
 
 
-def fill_error(model, Y: np.ndarray, gap: int) -> float:
+def fill_error(fill, Y: np.ndarray, gap: int) -> float:
     """Mean over the gap positions (`fill_positions`) of the RMS error of the filled frames
-    of segment ``Y (T, D)``, each gap filled with the segment as a new sequence."""
+    of segment ``Y (T, D)``. ``fill(Y, mask)`` returns ``Y`` with the frames where ``mask``
+    is True estimated (it must not read them), e.g. ``model.fill_missing``, which takes the
+    segment as a new sequence; its JitterWarnings are silenced."""
     errors = []
     for k in fill_positions(len(Y), gap):
         mask = np.zeros(len(Y), dtype=bool)
         mask[k : k + gap] = True
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", JitterWarning)
-            filled = model.fill_missing(Y, mask)
+            filled = fill(Y, mask)
         errors.append(rms(frame_errors(filled[mask], Y[mask])))
     return float(np.mean(errors))
 
 
-def _steps(P: np.ndarray) -> np.ndarray:
+def frame_steps(P: np.ndarray) -> np.ndarray:
+    """Frame-to-frame distances ``(T - 1,)`` of poses ``P (T, D)``."""
     return np.linalg.norm(np.diff(P, axis=0), axis=1)
 
 
@@ -117,16 +120,21 @@ def near_and_motion(generated: np.ndarray, Y: np.ndarray) -> dict[str, float]:
     against training poses ``Y (T, D)``."""
     sq = np.sum(generated**2, 1)[:, None] - 2 * generated @ Y.T + np.sum(Y**2, 1)[None]
     nearest = np.sqrt(np.maximum(sq, 0.0)).min(axis=1)
-    near = float(np.median(nearest) / np.median(_steps(Y)))
-    motion = float(np.mean(_steps(generated)) / np.mean(_steps(Y)))
+    near = float(np.median(nearest) / np.median(frame_steps(Y)))
+    motion = float(np.mean(frame_steps(generated)) / np.mean(frame_steps(Y)))
     spread = abs(math.log(max(motion, FROZEN))) / math.log(4 / 3)
     return {"near": near, "motion": motion, "generation": max(near / 2, spread)}
+
+
+def mean_generation(model, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500) -> np.ndarray:
+    """The poses (the map's mean) of the last ``tail`` of ``n_steps`` mean-predicted latent
+    points from ``x_start`` (the last ``order`` latents of a training sequence)."""
+    X = model.simulate(x_start, n_steps)
+    return model.reconstruct(X[-tail:])[0]
 
 
 def generation_measure(
     model, Y: np.ndarray, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500
 ) -> dict[str, float]:
-    """`near_and_motion` of the last ``tail`` of ``n_steps`` mean-predicted poses from
-    ``x_start`` (the last ``order`` latents of a training sequence) against poses ``Y``."""
-    X = model.simulate(x_start, n_steps)
-    return near_and_motion(model.reconstruct(X[-tail:])[0], Y)
+    """`near_and_motion` of `mean_generation` against poses ``Y``."""
+    return near_and_motion(mean_generation(model, x_start, n_steps, tail), Y)

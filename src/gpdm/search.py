@@ -51,7 +51,7 @@ from .scores import (
     generation_measure,
 )
 from .settings import Settings
-from .validate import as_sequences
+from .validate import as_sequences, check_count
 
 #: the version of the resume file's format
 RESUME_FORMAT = 1
@@ -161,12 +161,8 @@ def _checked_scoring(score, horizon: int, window: int, gap: int | None) -> Scori
             )
         if not isinstance(s, str) and not callable(s):
             raise InputError(f"score: expected a name or a function, got {s!r}")
-    for value, name in ((horizon, "horizon"), (window, "window")):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise InputError(f"{name}: expected a positive number of frames, got {value!r}")
-    if gap is not None and (isinstance(gap, bool) or not isinstance(gap, int) or gap < 1):
-        raise InputError(f"gap: expected a positive number of frames or None, got {gap!r}")
-    return Scoring(given, int(horizon), int(window), gap)
+    gap = None if gap is None else check_count(gap, "gap")
+    return Scoring(given, check_count(horizon, "horizon"), check_count(window, "window"), gap)
 
 
 def expand_grid(grid: Mapping[str, Sequence] | Sequence[Mapping[str, Sequence]]) -> list[dict]:
@@ -233,7 +229,8 @@ def _scores(model: GPDM, split: Split, scoring: Scoring) -> dict[str, float]:
             out[name] = math.sqrt(sq / n)
         elif name == "fill":
             gap = scoring.gap_for(split)
-            out[name] = float(np.mean([fill_error(model, S, gap) for S in split.held_out]))
+            errors = [fill_error(model.fill_missing, S, gap) for S in split.held_out]
+            out[name] = float(np.mean(errors))
         elif name == "generation":
             reference = np.concatenate(split.train)
             runs = [generation_measure(model, reference, X[-model.order :]) for X in model.X_]
