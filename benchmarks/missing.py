@@ -3,9 +3,11 @@
 On CMU 07_01 at 60 Hz (158 frames, ``nips62``), removes consecutive frames, learns a GPDM
 with the gap and prints the RMS error of the filled frames (per-frame Euclidean norm over the
 62 channels, degrees for angles; RMS over the missing frames) beside a cubic spline in time
-and k-NN (see ``baselines.py``) on the same gap. Three GPDMs, each with gpdm's default
+and k-NN (see ``baselines.py``) on the same gap. Four GPDMs, each with gpdm's default
 two-stage learning for gaps over 15 frames:
 
+- ``default``: the constructor's defaults (the well-posed learning, linear+RBF dynamics,
+  1000 iterations whatever ``--max-iter`` says);
 - ``MAP lin+RBF`` and ``MAP linear``: the paper's MAP learning with linear+RBF and linear
   dynamics (hyperparameters in the reference's box [1e-6, 1e6]);
 - ``bal lin+RBF``: TPAMI's balanced GPDM (``balance="auto"``) with linear+RBF dynamics and the
@@ -51,6 +53,8 @@ CMU = Path(
 
 
 MODELS = {
+    # the constructor's defaults (the well-posed learning), with its own max_iter
+    "default": (dict(max_iter=gpdm.Settings.max_iter), (1e-6, 1e6)),
     "MAP lin+RBF": (dict(learning="map", dynamics="linear+rbf"), (1e-6, 1e6)),
     "MAP linear": (dict(learning="map", dynamics="linear"), (1e-6, 1e6)),
     "bal lin+RBF": (dict(learning="balanced", dynamics="linear+rbf"), (1e-6, 1e4)),
@@ -72,13 +76,8 @@ def run_gap(Y, start, length, max_iter, two_stage_gaps="auto"):
     fills = {}
     for name, (settings, bounds) in MODELS.items():
         t = time.perf_counter()
-        model = gpdm.GPDM(
-            latent_dim=3,
-            max_iter=max_iter,
-            hyper_bounds=bounds,
-            two_stage_gaps=two_stage_gaps,
-            **settings,
-        ).fit(Y_obs, missing=missing)
+        given = {"max_iter": max_iter, "hyper_bounds": bounds, "two_stage_gaps": two_stage_gaps}
+        model = gpdm.GPDM(latent_dim=3, **{**given, **settings}).fit(Y_obs, missing=missing)
         fills[name] = model.fill_missing(Y_obs, missing)
         row[name] = rms_error(fills[name], Y, missing)
         row["seconds"] += time.perf_counter() - t

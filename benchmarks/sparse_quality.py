@@ -167,7 +167,9 @@ def main() -> None:
     parser.add_argument("--max-iter", type=int, default=1000)
     parser.add_argument("--quick", action="store_true", help="20 iterations, a smoke test")
     parser.add_argument(
-        "--learning", choices=gpdm.settings.LEARNINGS[:3], help="default: the default"
+        "--learning",
+        choices=[n for n in gpdm.settings.LEARNINGS if n != "two_stage"],  # not sparse yet
+        help="default: the default",
     )
     parser.add_argument("--sparse-method", choices=gpdm.sparse.SPARSE_METHODS)
     parser.add_argument(

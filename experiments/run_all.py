@@ -123,6 +123,7 @@ EXPERIMENTS = (
     ("fig3.py", "fig3"),
     ("forecast.py", "forecast"),
     ("forecast.py --likelihood joint", "forecast_joint"),
+    ("forecast_default.py", "forecast_default"),
     ("missing.py", "missing"),
     ("tpami.py", "tpami"),
 )
@@ -575,6 +576,32 @@ def joint_prose(f: dict, j: dict) -> str:
     return text + ". "
 
 
+def default_forecast_lines(d: dict, f: dict) -> list[str]:
+    """§3.3 with every learning at the constructor's defaults (no per-kernel choice)."""
+    best = chosen_test(f)["linear+rbf"][0]
+    rows = [
+        f"| {_label(name, d['default'])} | {r['forecast']:.2f} | {r['seconds']:.0f} | "
+        f"{r['n_iter']} | {yes(r['converged'])} |"
+        for name, r in d["learnings"].items()
+    ]
+    return [
+        "The same protocol with every learning at the constructor's defaults, no per-kernel "
+        f"choice (`experiments/forecast_default.py`, {d['seconds']:.0f} s; first-order "
+        "linear+RBF dynamics, the default `max_iter`), mean-prediction, test frames:",
+        "",
+        "| learning | error | fit s | iterations | converged |",
+        "|---|---|---|---|---|",
+        *rows,
+        f"| repeat the current pose | {d['repeat']:.2f} | | | |",
+        f"| nearest training frame, the frame {PAPER['frames_ahead']} after it | "
+        f"{d['lookup']:.2f} | | | |",
+        "",
+        f"The best setting of the per-kernel table above (linear+RBF, mean-prediction) has "
+        f"{best:.2f}.",
+        "",
+    ]
+
+
 def forecast_prose(f: dict, j: dict | None) -> list[str]:
     """§3.3 against the paper, and how the setting chosen on validation does on the test."""
     kernels, ours = forecast.KERNELS, chosen_test(f)
@@ -792,7 +819,10 @@ def page(numbers: dict[str, dict]) -> str:
     lines += forecast_section(f)
     if j is not None:
         lines += joint_lines(f, j)
-    lines += [*forecast_prose(f, j), *missing_section(m), *missing_prose(m)]
+    lines += forecast_prose(f, j)
+    if "forecast_default" in numbers:
+        lines += default_forecast_lines(numbers["forecast_default"], f)
+    lines += [*missing_section(m), *missing_prose(m)]
     lines += [*tpami_section(t), *tpami_prose(t)]
     return "\n".join(lines)
 

@@ -30,6 +30,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import json
 import math
 import time
 import warnings
@@ -136,7 +137,23 @@ def figure(models: dict[str, gpdm.GPDM]) -> Figure:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="20 iterations, writes nothing")
+    parser.add_argument(
+        "--learnings",
+        default=",".join(LEARNINGS),
+        help="refit only these; the others' numbers are kept from docs/results/tpami.json "
+        "(the figure is redrawn only when every learning is refitted)",
+    )
     args = parser.parse_args()
+    chosen = args.learnings.split(",")
+    unknown = sorted(set(chosen) - set(LEARNINGS))
+    if unknown:
+        parser.error(f"--learnings: unknown {unknown}; expected some of {', '.join(LEARNINGS)}")
+    kept, kept_seconds = {}, 0.0
+    if set(chosen) != set(LEARNINGS):
+        before = json.loads((common.OUT / "tpami.json").read_text())
+        kept = before["learnings"]
+        refitted = sum(n["seconds"] + n["fill_seconds"] for k, n in kept.items() if k in chosen)
+        kept_seconds = before["seconds"] - refitted  # the time the kept numbers took
     start = time.perf_counter()
     encoder = gpdm.mocap.PoseEncoder(preset="wang50")
     train = training_data(encoder)
@@ -154,6 +171,9 @@ def main() -> None:
     }
     models = {}
     for learning in LEARNINGS:
+        if learning not in chosen:
+            numbers["learnings"][learning] = kept[learning]
+            continue
         model, seconds = learn(train, learning, 20 if args.quick else None)
         t = time.perf_counter()
         fills = fill_errors(lambda Y, m, model=model: model.fill_missing(Y, m), tests)
@@ -168,13 +188,14 @@ def main() -> None:
         }
         models[learning] = model
         print(f"{learning}: {seconds:.0f} s, fill average {fills['average']:.2f}", flush=True)
-    numbers["seconds"] = time.perf_counter() - start
+    numbers["seconds"] = time.perf_counter() - start + kept_seconds
     for name, base in numbers["baselines"].items():
         print(f"{name}: fill average {base['average']:.2f}")
     if unavailable:
         print("not available:", ", ".join(unavailable))
     if not args.quick:
-        common.save_figure(figure(models), "tpami")
+        if len(models) == len(LEARNINGS):
+            common.save_figure(figure(models), "tpami")
         common.save_numbers("tpami", numbers)
 
 

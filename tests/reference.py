@@ -68,4 +68,5 @@ def fitted_model(walk130: Path, tag: str) -> gpdm.GPDM:
         dynamics=dynamics,
         order=order,
         velocity=velocity,
+        learning="map",  # the reference implementation's
     )

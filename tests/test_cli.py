@@ -105,6 +105,19 @@ def test_fit_settings_from_options(work, capsys):
     assert m.metadata["extra"]["subsample"] == 2
 
 
+def test_fit_well_posed_floors_from_options(work, capsys):
+    out_file = work / "floors.gpdm"
+    options = ["--dynamics-floor", "0.2", "--map-floor", "0.05", "--max-iter", "3"]
+    status, out, _ = _run(capsys, "fit", work / "walk.bvh", *options, "-o", out_file)
+    assert status == 0, out
+    model = load_file(out_file).model
+    assert model.state_.settings.method == "well_posed"
+    assert (model.dynamics_floor, model.map_floor) == (0.2, 0.05)
+    status, out, _ = _run(capsys, "info", out_file)
+    assert "learning: well_posed" in out
+    assert "dynamics floor 0.2 of a latent step" in out and "map floor 0.05" in out
+
+
 def test_fit_with_rotvec_root_rotation(work, capsys):
     options = ("--root-rotation", "rotvec", "--max-iter", "3", "-o", work / "r.gpdm")
     status, out, _ = _run(capsys, "fit", work / "walk.bvh", *options)
@@ -266,6 +279,20 @@ def test_animate_pose_matrix_through_a_model(work, capsys):
             "argument --root-rotation: invalid choice: 'quat'",
         ),
         (["fit", "{w}/walk.bvh", "--balance", "-1", "-o", "{w}/x.gpdm"], "'auto' or a positive"),
+        (["fit", "{w}/walk.bvh", "--map-floor", "0", "-o", "{w}/x.gpdm"], "a positive number"),
+        (
+            [
+                "fit",
+                "{w}/walk.bvh",
+                "--learning",
+                "map",
+                "--dynamics-floor",
+                "0.2",
+                "-o",
+                "{w}/x.gpdm",
+            ],
+            "belong to learning='well_posed', not 'map'",
+        ),
         (["fit", "{w}/walk.bvh", "--latent-dim", "70", "-o", "{w}/x.gpdm"], "latent_dim"),
         (["fit", "{w}/walk.bvh", "{w}/walk.csv", "-o", "{w}/x.gpdm"], "got a mix"),
         (["fit", "{w}/walk.bvh", "--missing", "40:x", "-o", "{w}/x.gpdm"], "frame ranges"),

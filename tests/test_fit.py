@@ -161,7 +161,7 @@ def test_random_init_is_seeded():
     assert not np.array_equal(a.X_[0], c.X_[0])
 
 
-@pytest.mark.parametrize("learning", ["balanced", "fixed"])
+@pytest.mark.parametrize("learning", ["balanced", "fixed", "well_posed"])
 def test_units_do_not_matter(learning):
     """Every learning but "map" works on the data over one scale: Y·s gives the same model."""
     Y = 20 * loop_sequence(30, 6)

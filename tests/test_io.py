@@ -28,6 +28,15 @@ def walk_model():
     return gpdm.GPDM(latent_dim=3).fit(Y, max_iter=10), encoder
 
 
+@pytest.fixture(scope="module")
+def map_walk_model(walk_model):
+    """The same walk learned by the paper's MAP, the learning of version-1 and 2 files."""
+    model, encoder = walk_model
+    return gpdm.GPDM(latent_dim=3, learning="map").fit(
+        model.Y_[0] + model.mean_, max_iter=10
+    ), encoder
+
+
 def _random_state(rng, lengths, D=6, d=2):
     Y = [rng.normal(size=(n, D)) + 3.0 for n in lengths]
     X = [rng.normal(size=(n, d)) for n in lengths]
@@ -387,8 +396,11 @@ def _as_version_1(meta, **settings):
     meta.update(format_version=1, settings={**OLD_SETTINGS, **settings})
 
 
-def test_format_1_files_load(tmp_path, saved, walk_model):
+def test_format_1_files_load(tmp_path, map_walk_model):
     """Version-1 files: an Euler encoder, the model settings of their time, today's defaults."""
+    walk_model = map_walk_model
+    saved = tmp_path / "walk.gpdm"
+    save_model(saved, *walk_model)
     old = tmp_path / "old.gpdm"
     _rewrite(saved, old, _as_version_1)
     loaded = load_model(old)

@@ -22,6 +22,7 @@ LAYERS = (
     "progress",
     "kernels",
     "linalg",
+    "priors",
     "sparse",
     "validate",
     "settings",

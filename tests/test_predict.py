@@ -259,7 +259,8 @@ def test_new_sequence_objective_is_the_joint_objective(order, balance):
 
 @pytest.fixture(scope="module")
 def loop_model():
-    return gpdm.GPDM(latent_dim=3).fit(loop_sequence(40, 8), max_iter=200)
+    """The paper's MAP model (its small dynamics noise gives optimisation room to gain)."""
+    return gpdm.GPDM(latent_dim=3, learning="map").fit(loop_sequence(40, 8), max_iter=200)
 
 
 def _rebuilt(m, alpha="same", **settings):

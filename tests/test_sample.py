@@ -86,7 +86,8 @@ def test_random_walk_model_samples_brownian_trajectories():
 
 @pytest.fixture(scope="module")
 def loop_model():
-    return gpdm.GPDM(latent_dim=3).fit(loop_sequence(40, 8), max_iter=200)
+    """The paper's MAP model: its small dynamics noise keeps samples in a narrow tube."""
+    return gpdm.GPDM(latent_dim=3, learning="map").fit(loop_sequence(40, 8), max_iter=200)
 
 
 def test_one_step_samples_follow_eqs_17_18(loop_model):

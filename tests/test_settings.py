@@ -51,8 +51,9 @@ def test_fit_overrides_are_recorded_in_the_state():
 @pytest.mark.parametrize(
     "settings, method, balance, held",
     [
-        ({}, "map", 1.0, None),
-        ({"balance": 1.0}, "map", 1.0, None),
+        ({}, "well_posed", 1.0, None),
+        ({"balance": 1.0}, "well_posed", 1.0, None),
+        ({"learning": "map"}, "map", 1.0, None),
         ({"balance": "auto"}, "balanced", 5 / 2, None),
         ({"learning": "balanced"}, "balanced", 5 / 2, None),
         ({"learning": "balanced", "balance": 3.0}, "balanced", 3.0, None),

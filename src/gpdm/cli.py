@@ -32,13 +32,15 @@ from .atomic import atomic_paths
 from .errors import InputError
 from .files import Output, Source
 from .interrupts import Interrupted, check_interrupted, end_interrupted_command, interrupt_policy
-from .kernels import TPAMI_ALPHA
 from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
-from .settings import HYPER_RANGE, LEARNINGS
+from .settings import DYNAMICS_FLOOR, HYPER_RANGE, LEARNINGS, MAP_FLOOR, Settings
 from .sparse import DEFAULT_SPARSE_METHOD, SPARSE_METHODS
 from .validate import check_size
 from .version import __version__
+
+#: the library's iteration limit, which the commands use too
+MAX_ITER = Settings.max_iter
 
 EXIT_BUG = 1
 EXIT_USAGE = 2
@@ -340,16 +342,25 @@ def load_file(path: str) -> Loaded:
 # ----------------------------------------------------------------- fit
 
 
-def _balance(text: str) -> float | str:
-    if text == "auto":
-        return "auto"
+def _positive(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a positive number, got {text!r}")
+    if not 0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
+
+
+def _balance(text: str) -> float | str:
+    if text == "auto":
+        return "auto"
+    try:
+        return _positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected 'auto' or a positive number, got {text!r}"
+        ) from None
 
 
 def _alpha_values(text: str) -> tuple[float, ...]:
@@ -453,6 +464,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "hyper_bounds": args.bounds,
         "inducing": args.inducing,
         "sparse_method": args.sparse_method,
+        **{k: v for k in ("dynamics_floor", "map_floor") if (v := getattr(args, k)) is not None},
     }
 
 
@@ -869,9 +881,6 @@ def _demo_motion(args: argparse.Namespace):
 
 
 def _demo(args: argparse.Namespace) -> int:
-    # the demo holds TPAMI's fixed dynamics hyperparameters: with α learned by MAP, the
-    # mean-prediction of a CMU walk can shrink into a small loop or spiral off the cycle
-    # (docs/results.md); held at these values it stays on the walking cycle
     from matplotlib.figure import Figure
 
     from . import plots
@@ -885,9 +894,7 @@ def _demo(args: argparse.Namespace) -> int:
     encoder = PoseEncoder(preset="nips62")
     Y = encoder.fit_transform(motion)
     print(f"gpdm demo: {description}, {Y.shape[0]} frames of {Y.shape[1]} channels")
-    model, seconds = run_fit(
-        [Y], max_iter=args.max_iter, seed=args.seed, label="gpdm demo", fix_dynamics=TPAMI_ALPHA
-    )
+    model, seconds = run_fit([Y], max_iter=args.max_iter, seed=args.seed, label="gpdm demo")
     print(report.fit_summary(model, [Y], seconds))
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)
@@ -1078,8 +1085,24 @@ def _add_model_options(p, what: str) -> None:
     p.add_argument(
         "--learning",
         choices=LEARNINGS,
-        help="map (the NIPS paper), balanced (TPAMI's B-GPDM) or fixed (TPAMI's fixed "
-        "dynamics); default: the one the options below imply, else the default learning",
+        help="map (the NIPS paper), balanced (TPAMI's B-GPDM), fixed (TPAMI's fixed "
+        "dynamics), two_stage (TPAMI's two-stage MAP) or well_posed (a posterior with a "
+        "finite maximum; docs/model.md); default: the one the options below imply, else the "
+        "default learning",
+    )
+    p.add_argument(
+        "--dynamics-floor",
+        type=_positive,
+        metavar="F",
+        help=f"with --learning well_posed: the floor of the dynamics noise std, as a fraction "
+        f"of the mean latent step (default {DYNAMICS_FLOOR:g})",
+    )
+    p.add_argument(
+        "--map-floor",
+        type=_positive,
+        metavar="F",
+        help=f"with --learning well_posed: the floor of the map noise std, as a fraction of "
+        f"the standardised signal (default {MAP_FLOOR:g})",
     )
     p.add_argument(
         "--balance",
@@ -1115,7 +1138,13 @@ def _add_model_options(p, what: str) -> None:
         help=f"with --inducing: Titsias's variational bound (vfe) or DTC (default "
         f"{DEFAULT_SPARSE_METHOD}; docs/sparse.md)",
     )
-    p.add_argument("--max-iter", type=int, default=300, metavar="N", help="L-BFGS iterations")
+    p.add_argument(
+        "--max-iter",
+        type=_count(1),
+        default=MAX_ITER,
+        metavar="N",
+        help=f"most L-BFGS iterations (default {MAX_ITER}, the library's)",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of random choices")
 
 
@@ -1202,7 +1231,13 @@ def _add_demo(sub) -> None:
     p.add_argument("--amc", metavar="FILE", help="an AMC file instead (with --asf)")
     p.add_argument("--asf", metavar="FILE", help="its ASF skeleton")
     p.add_argument("--frames", type=int, default=160, help="frames of the synthetic walk")
-    p.add_argument("--max-iter", type=int, default=200, metavar="N", help="L-BFGS iterations")
+    p.add_argument(
+        "--max-iter",
+        type=_count(1),
+        default=MAX_ITER,
+        metavar="N",
+        help=f"most L-BFGS iterations (default {MAX_ITER})",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the synthetic walk")
 
 

@@ -35,11 +35,12 @@ from .errors import InputError
 from .init import gaps, interpolate_in_time, pca_latents, random_latents
 from .kernels import map_gram
 from .linalg import CholeskyError, JitterWarning, logdet_inverse
-from .objective import Structure, dynamics_data, neg_log_posterior_parts, structure
+from .objective import Structure, dynamics_data, neg_log_posterior_parts
 from .optimize import Evaluations, guarded, lbfgs
+from .priors import unit_scale
 from .progress import ProgressBar
 from .settings import Settings
-from .state import FitInfo, FittedState, frozen
+from .state import FitInfo, FittedState, frozen, model_structure
 from .validate import as_sequences, check_choice, check_frames
 
 
@@ -232,6 +233,8 @@ def fit_map(
     while len(history) < max_iter and not stopped:
         if alternate:
             X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts)
+            if s.priors is not None:
+                X = unit_scale(X)[0]
             consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
         budget = max_iter - len(history)
         if alternate:
@@ -245,6 +248,9 @@ def fit_map(
         if not alternate or res.nit == 0 or (converged and res.nit <= 1):
             break
     X, alpha, beta, w, inducing = p.unpack(theta, *consts)
+    if s.priors is not None:  # the well-posed objective saw the latents at unit scale
+        X, *scaled = unit_scale(X, *(inducing or ()))
+        inducing = None if inducing is None else tuple(scaled)
     X, alpha, beta, w = (np.asarray(a, dtype=np.float64) for a in (X, alpha, beta, w))
     if inducing is not None:
         inducing = tuple(None if u is None else np.asarray(u, dtype=np.float64) for u in inducing)
@@ -303,18 +309,9 @@ def learn(
             f"{'Y' if masks is None else 'missing'}: only {int(observed.sum())} frames are "
             f"observed; a {d}-D latent space needs at least {d + 1}"
         )
-    s = structure(
-        lengths,
-        settings.kernel,
-        velocity=settings.velocity,
-        dt=settings.dt,
-        balance=resolved.balance,
-        w_prior_variance=settings.w_prior_variance,
-        masks=masks,
-        sparse_method=settings.sparse,
-    )
     mean = np.concatenate(Ys)[observed].mean(axis=0)
     Yc = centre(Ys, masks, mean)
+    s = model_structure(settings, Yc, masks, settings.w_prior_variance)
     Y_all = np.concatenate(Yc)
     spread = Y_all[observed].std(axis=0)
     if s.w_prior_variance is None and np.any(spread <= 1e-12 * spread.max()):
@@ -376,7 +373,7 @@ def learn(
             w_update=w_update,
             w_every=settings.w_every,
             max_iter=settings.max_iter,
-            ftol=settings.ftol,
+            ftol=resolved.ftol,
             gtol=settings.gtol,
             hyper_bounds=settings.hyper_bounds,
             callback=_reporting(shift, bar, callback),

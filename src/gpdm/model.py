@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from . import infer
 from .errors import InputError, NotFittedError
-from .fit import centre, learn
+from .fit import centre, data_scale, learn
 from .predict import next_point_jit, reconstruct_jit, simulate_jit, trajectory_log_density_jit
 from .runtime import compute
 from .settings import NAMES, Settings, settings_from
@@ -74,7 +74,13 @@ class GPDM:
             variational bound, or ``"dtc"``, the DTC approximation (docs/sparse.md compares);
             None: `gpdm.sparse.DEFAULT_SPARSE_METHOD`.
         learning: ``"map"`` (the NIPS paper), ``"balanced"`` (TPAMI's B-GPDM), ``"fixed"``
-            (TPAMI's fixed α), or None: the one the options imply (`gpdm.settings`).
+            (TPAMI's fixed α), ``"two_stage"`` (TPAMI's two-stage MAP), ``"well_posed"`` (a
+            posterior with a finite maximum, `gpdm.priors`), or None: the one the options
+            imply, else the default learning (`gpdm.settings`).
+        dynamics_floor, map_floor: for ``"well_posed"``, the floors of the dynamics noise
+            std (a fraction of the mean latent step) and of the map noise std (a fraction of
+            the standardised signal).
+        two_stage_samples, two_stage_iterations: for ``"two_stage"``, TPAMI's R and I.
         balance: for ``"balanced"``, the factor on the dynamics term (default ``"auto"`` = D/d).
         fix_dynamics: for ``"fixed"``, the α values to hold (paper order; default TPAMI's
             ``(0.009, 0.2, 0.001, 1e6)`` for first-order linear+RBF), or True for ``alpha_init``.
@@ -89,7 +95,8 @@ class GPDM:
         init: ``"pca"`` (whitened PCA, as the reference) or ``"random"`` (from ``seed``).
         seed: seed of random choices.
         max_iter, ftol, gtol: the most L-BFGS iterations; stop when the relative decrease of L
-            is below ``ftol`` or the largest projected gradient entry below ``gtol``.
+            is below ``ftol`` (None: 1e-8 for ``"well_posed"``, else 1e-10) or the largest
+            projected gradient entry below ``gtol``.
         two_stage_gaps: ``"auto"`` (default: on when a gap of missing frames is longer than
             15 frames, where the paper found spline initialisation to fail), True or False.
 
@@ -221,16 +228,14 @@ class GPDM:
         mean = finite_array(mean, "mean").reshape(-1)
         if mean.shape != (Ys[0].shape[1],):
             raise InputError(f"mean: expected {Ys[0].shape[1]} values, got shape {mean.shape}")
+        settings = model.settings()
+        Yc = centre(Ys, masks, mean)
+        scale = 1.0
+        if settings.resolve(len(mean)).standardize:  # the scale a fit of these data divides by
+            observed = np.ones(sum(map(len, Ys)), bool) if masks is None else ~np.concatenate(masks)
+            scale = data_scale(np.concatenate(Yc)[observed])
         model.state_ = FittedState.build(
-            model.settings(),
-            centre(Ys, masks, mean),
-            Xs,
-            alpha,
-            beta,
-            w,
-            mean,
-            masks,
-            inducing=inducing_inputs,
+            settings, Yc, Xs, alpha, beta, w, mean, masks, scale=scale, inducing=inducing_inputs
         )
         return model
 

@@ -10,6 +10,9 @@ hyperparameters ``β``, dynamics hyperparameters ``α`` and channel scales ``w``
           + Σ_sequences (d/2 ln 2π + ½‖x_1‖²)       [order 2: + d/2 ln 2π + ½‖x_2 - x_1‖²]
     L_W = Σ_k (-ln 2 + ½ ln(2π κ²) + w_k² / (2κ²))  (half-normal prior, TPAMI Eq. 13; optional)
 
+The well-posed learning (`gpdm.priors`) evaluates ``L`` at unit-scale latents and replaces
+``Σ ln β_i + Σ ln α_i`` by its proper priors.
+
 ``b`` is the balance factor (TPAMI §4.2), ``M`` the number of dynamics pairs. Dynamics pairs
 never cross a sequence boundary. Frames marked missing drop out of ``L_Y`` (N counts the
 observed frames there) but keep their latent points in ``L_X``. Without dynamics (the GPLVM)
@@ -39,6 +42,7 @@ from . import sparse
 from .errors import InputError
 from .kernels import DynamicsKernel, gemm_sq_dist, map_cross, map_gram
 from .linalg import JITTER_MAX, LN2PI, CholeskyError, JitterWarning, gaussian_nll
+from .priors import Priors, prior_nll, unit_scale
 from .runtime import compute
 from .validate import (
     as_sequences,
@@ -70,6 +74,8 @@ class Structure:
             ``L_Y``; None means all frames.
         sparse_method: the objective of a sparse model's GP terms, ``"vfe"`` or ``"dtc"``
             (`gpdm.sparse.sparse_nll`).
+        priors: None for the paper's posterior; the well-posed learning's `gpdm.priors.Priors`
+            otherwise (the latents enter at unit scale, and its priors replace ``Σ ln θ``).
     """
 
     lengths: tuple[int, ...]
@@ -80,6 +86,7 @@ class Structure:
     w_prior_variance: float | None = 1e6
     observed: tuple[int, ...] | None = None
     sparse_method: str = sparse.DEFAULT_SPARSE_METHOD
+    priors: Priors | None = None
 
     @property
     def order(self) -> int:
@@ -246,12 +253,16 @@ def neg_log_posterior_parts(
         is ``L_X`` before the balance factor and ``jitter`` the largest diagonal jitter the
         Cholesky factorisations needed (0 normally).
     """
-    X_obs = X[s.observed_index()] if s.observed is not None else X
     U_Y, U_X = (None, None) if inducing is None else inducing
+    if s.priors is None:
+        L_hyper = hyper_prior(alpha, beta)
+    else:  # the well-posed learning: unit-scale latents (and inducing inputs), proper priors
+        X, U_Y, U_X = unit_scale(X, U_Y, U_X)
+        L_hyper = prior_nll(alpha, beta, s.priors)
+    X_obs = X[s.observed_index()] if s.observed is not None else X
     L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y, s.sparse_method)
     L_w = w_prior(w, s.w_prior_variance)
     L_dyn, jit_x = dynamics_nll(X, alpha, s, U_X)
-    L_hyper = hyper_prior(alpha, beta)
     total = L_map + L_w + s.balance * L_dyn + L_hyper
     return {
         "map": L_map,
@@ -276,6 +287,7 @@ def structure(
     w_prior_variance: float | None,
     masks: Sequence[np.ndarray] | None,
     sparse_method: str = sparse.DEFAULT_SPARSE_METHOD,
+    priors: Priors | None = None,
 ) -> Structure:
     """The :class:`Structure` of checked settings and sequence ``lengths`` (and their masks)."""
     observed = None
@@ -290,6 +302,7 @@ def structure(
         w_prior_variance=w_prior_variance,
         observed=observed,
         sparse_method=sparse_method,
+        priors=priors,
     )
 
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .kernels import DynamicsKernel
+from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
 
 
 def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
@@ -63,6 +64,15 @@ def format_info(saved, path: str) -> str:
         f"learning: {state.settings.method}"
         + (f", on the data over the scale {state.scale:.6g}" if state.scale != 1 else "")
     )
+    priors = state.structure.priors
+    if priors is not None:
+        lines.append(
+            f"priors: latents at unit scale; exponential priors on the noise precisions "
+            f"(dynamics floor {state.settings.dynamics_floor:g} of a latent step, rate "
+            f"{priors.dynamics_rate:.4g}; map floor {state.settings.map_floor:g} of the signal, "
+            f"rate {priors.map_rate:.4g}); ln θ ~ N(0, {WIDTH_LOG_SD:g}²) for the inverse widths, "
+            f"N(0, {SCALE_LOG_SD:g}²) for the kernel scales"
+        )
     if state.inducing is None:
         lines.append("GPs: exact")
     else:

@@ -43,14 +43,20 @@ from .validate import (
     resolve_balance,
 )
 
-LEARNINGS = ("map", "balanced", "fixed", "two_stage")
-DEFAULT_LEARNING = "map"
+LEARNINGS = ("map", "balanced", "fixed", "two_stage", "well_posed")
+DEFAULT_LEARNING = "well_posed"
 W_UPDATES = ("gradient", "closed_form")
 INITS = ("pca", "random")
 #: the widest box for the hyperparameters: outside it the kernel matrices overflow
 HYPER_RANGE = (1e-100, 1e100)
 #: TPAMI's R (HMC samples of X per E-step) and I (outer EM iterations) for ``"two_stage"``
 TWO_STAGE_SAMPLES, TWO_STAGE_ITERATIONS = 50, 10
+#: the noise floors of ``"well_posed"``: dynamics noise std over the mean latent step, map
+#: noise std over the standardised signal (`gpdm.priors`)
+DYNAMICS_FLOOR, MAP_FLOOR = 0.1, 0.03
+#: L-BFGS-B's ``ftol`` when none is given: the well-posed learning stops at a relative decrease
+#: of 1e-8 per iteration (about 1e-4 nats for a walk; docs/model.md), the others at 1e-10
+FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
 
 
 def _optional_tuple(value):
@@ -89,11 +95,13 @@ class Settings:
     init: str = "pca"
     seed: int = 0
     max_iter: int = 1000
-    ftol: float = 1e-10
+    ftol: float | None = None
     gtol: float = 1e-6
     two_stage_gaps: bool | str = "auto"
     two_stage_samples: int = TWO_STAGE_SAMPLES
     two_stage_iterations: int = TWO_STAGE_ITERATIONS
+    dynamics_floor: float = DYNAMICS_FLOOR
+    map_floor: float = MAP_FLOOR
 
     def __post_init__(self) -> None:
         for name in ("fix_dynamics", "alpha_init", "beta_init", "hyper_bounds"):
@@ -122,10 +130,13 @@ class Settings:
         check_count(self.w_every, "w_every")
         check_count(self.seed, "seed", least=0)
         check_count(self.max_iter, "max_iter")
-        positive_float(self.ftol, "ftol")
+        if self.ftol is not None:
+            positive_float(self.ftol, "ftol")
         positive_float(self.gtol, "gtol")
         check_count(self.two_stage_samples, "two_stage_samples", least=2)
         check_count(self.two_stage_iterations, "two_stage_iterations")
+        positive_float(self.dynamics_floor, "dynamics_floor", "a positive fraction of a step")
+        positive_float(self.map_floor, "map_floor", "a positive fraction of the signal")
         if self.two_stage_gaps not in (True, False, "auto"):
             raise InputError(
                 f"two_stage_gaps: expected True, False or 'auto', got {self.two_stage_gaps!r}"
@@ -198,6 +209,13 @@ class Settings:
                 f"two_stage_samples and two_stage_iterations belong to learning='two_stage', "
                 f"not {method!r}; leave them at their defaults or set learning='two_stage'"
             )
+        if (self.dynamics_floor, self.map_floor) != (DYNAMICS_FLOOR, MAP_FLOOR) and (
+            method != "well_posed"
+        ):
+            raise InputError(
+                f"dynamics_floor and map_floor belong to learning='well_posed', not {method!r}; "
+                "leave them at their defaults or set learning='well_posed'"
+            )
         if given_fixed and method != "fixed":
             raise InputError(
                 f"fix_dynamics belongs to learning='fixed', not {method!r}; drop fix_dynamics "
@@ -256,6 +274,7 @@ class Settings:
             free_alpha=kernel is not None and held is None,
             free_beta=(not self.fix_beta1, True, True),
             standardize=method != "map",
+            ftol=self.ftol or (WELL_POSED_FTOL if method == "well_posed" else FTOL),
         )
 
     # ------------------------------------------------------------- changes and files
@@ -265,8 +284,11 @@ class Settings:
         return dataclasses.replace(self, **changes)
 
     def to_json(self) -> dict:
-        """The settings as JSON values (tuples become lists)."""
-        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+        """The settings as JSON values (tuples become lists), ``learning`` as resolved (the
+        default learning may change between versions; a file says which one it learned)."""
+        out = {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+        out["learning"] = self.method
+        return out
 
     @classmethod
     def from_json(cls, data: dict) -> Settings:
@@ -277,12 +299,16 @@ class Settings:
         defaults of today, and ``learning`` follows from their ``balance`` and
         ``fix_dynamics`` as for ``learning=None``; ``fix_dynamics=False`` meant "learn α".
         Sparse models saved before ``sparse_method`` existed learned with Titsias's bound.
+        Files that stored ``learning`` as None were written when the default learning was
+        ``"map"``, and load as such.
         """
         if not isinstance(data, dict):
             raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
         values = dict(data)
         if values.get("fix_dynamics") is False:
             values["fix_dynamics"] = None
+        if values.get("learning") is None:  # written before ``learning`` was stored resolved
+            values["learning"] = _learning_before_well_posed(values)
         if values.get("inducing") is not None and "sparse_method" not in values:
             values["sparse_method"] = "vfe"
         return settings_from(values)
@@ -298,6 +324,7 @@ class Resolved:
         free_alpha: α is learned; free_beta: which of (β1, β2, β3) are learned;
         standardize: learn on the data divided by one scale (`gpdm.fit.learn`): every
             learning but ``"map"``, which is the NIPS paper's objective in the data's units.
+        ftol: L-BFGS-B's relative-decrease tolerance (``ftol``, or the learning's default).
     """
 
     method: str
@@ -307,6 +334,17 @@ class Resolved:
     free_alpha: bool
     free_beta: tuple[bool, bool, bool]
     standardize: bool
+    ftol: float
+
+
+def _learning_before_well_posed(values: dict) -> str:
+    """The learning that ``learning=None`` meant while the default was ``"map"``."""
+    if values.get("fix_dynamics") not in (None, False):
+        return "fixed"
+    balance = values.get("balance")
+    if balance is not None and (isinstance(balance, str) or not _is_one(balance)):
+        return "balanced"
+    return "map"
 
 
 def _is_one(value) -> bool:

@@ -9,6 +9,7 @@ A different state (a refit, other values) is a new object.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ import numpy as np
 from .errors import InputError
 from .objective import Structure, evaluate, structure
 from .predict import Predictor, build_predictor
+from .priors import well_posed_priors
 from .runtime import compute
 from .settings import Settings
 
@@ -35,6 +37,41 @@ def w_prior_in_data_units(kappa2: float | None, scale: float) -> float | None:
     prior on ``w_s`` has variance ``κ² / scale²`` on ``w``.
     """
     return None if kappa2 is None else kappa2 / scale**2
+
+
+def model_structure(
+    settings: Settings,
+    Yc: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray] | None,
+    w_prior_variance: float | None,
+) -> Structure:
+    """The objective's `Structure` for ``settings`` and centred sequences ``Yc`` (their
+    ``masks``), with the W prior ``w_prior_variance`` in the units of ``Yc``; the well-posed
+    learning's prior rates come from the data (`gpdm.priors.well_posed_priors`)."""
+    resolved = settings.resolve(Yc[0].shape[1])
+    s = structure(
+        [len(a) for a in Yc],
+        settings.kernel,
+        velocity=settings.velocity,
+        dt=settings.dt,
+        balance=resolved.balance,
+        w_prior_variance=w_prior_variance,
+        masks=masks,
+        sparse_method=settings.sparse,
+    )
+    if resolved.method != "well_posed":
+        return s
+    priors = well_posed_priors(
+        Yc,
+        masks,
+        kernel=s.kernel,
+        latent_dim=settings.latent_dim,
+        n_pairs=0 if s.kernel is None else len(s.dynamics_index()[1]),
+        balance=s.balance,
+        velocity_dt=settings.dt if settings.velocity else None,
+        floors=(settings.dynamics_floor, settings.map_floor),
+    )
+    return dataclasses.replace(s, priors=priors)
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,17 +154,8 @@ class FittedState:
         Y = tuple(frozen(a) for a in Y)
         X = tuple(frozen(a) for a in X)
         masks = None if missing is None else tuple(frozen(m, bool) for m in missing)
-        D = Y[0].shape[1]
-        resolved = settings.resolve(D)
-        s = structure(
-            [len(a) for a in Y],
-            settings.kernel,
-            velocity=settings.velocity,
-            dt=settings.dt,
-            balance=resolved.balance,
-            w_prior_variance=w_prior_in_data_units(settings.w_prior_variance, scale),
-            masks=masks,
-            sparse_method=settings.sparse,
+        s = model_structure(
+            settings, Y, masks, w_prior_in_data_units(settings.w_prior_variance, scale)
         )
         alpha = frozen(np.ones(0) if s.kernel is None else alpha)
         beta, w, mean = frozen(beta), frozen(w), frozen(mean)

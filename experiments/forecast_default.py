@@ -1,0 +1,72 @@
+"""§3.3 forecasting with every learning at the constructor's defaults (no per-kernel choice).
+
+The protocol of `experiments/forecast.py` (CMU 07_01 at 60 Hz, ``nips62``; learn from frames
+0-129; from each test frame t = 130-149 forecast the pose 8 frames ahead from the 10 frames
+ending at t; RMS over the test frames of the per-frame Euclidean error), with
+``GPDM(learning=L)`` and nothing else set: first-order linear+RBF dynamics, d = 3, the default
+``max_iter``. Beside it, from the same frames: repeating the current pose and the
+nearest-training-frame lookup (`selection.lookup`), and the best setting of the per-kernel
+table in ``docs/results.md`` (TPAMI's fixed α, 25.78).
+
+    python experiments/forecast_default.py [--learnings map,well_posed]
+
+Writes ``docs/results/forecast_default.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import common
+import numpy as np
+from selection import AHEAD, N_TRAIN, WINDOW, lookup
+
+import gpdm
+from gpdm.scores import forecast_error, forecast_starts, frame_errors, rms
+from gpdm.settings import DEFAULT_LEARNING, LEARNINGS
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--learnings", default=",".join(LEARNINGS))
+    args = parser.parse_args(argv)
+    begin = time.perf_counter()
+    _, _, Y = common.load_trial("07_01")
+    starts = forecast_starts(len(Y), N_TRAIN, AHEAD, WINDOW)
+    numbers = {
+        "default": DEFAULT_LEARNING,
+        "repeat": rms(frame_errors(Y[starts], Y[np.add(starts, AHEAD)])),
+        "lookup": lookup(Y[:N_TRAIN], Y, starts),
+        "learnings": {},
+    }
+    print("| learning | mean-prediction | fit s | iterations | converged |")
+    print("|---|---|---|---|---|")
+    for learning in args.learnings.split(","):
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", gpdm.JitterWarning)
+            model = gpdm.GPDM(learning=learning).fit(Y[:N_TRAIN])
+        seconds = time.perf_counter() - start
+        error = forecast_error(model, Y, starts, AHEAD, WINDOW)
+        numbers["learnings"][learning] = {
+            "forecast": error,
+            "seconds": seconds,
+            "n_iter": model.n_iter_,
+            "converged": bool(model.converged_),
+        }
+        mark = " (default)" if learning == DEFAULT_LEARNING else ""
+        print(
+            f"| {learning}{mark} | {error:.2f} | {seconds:.0f} | {model.n_iter_} | "
+            f"{model.converged_} |",
+            flush=True,
+        )
+    print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | |")
+    print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | |")
+    numbers["seconds"] = time.perf_counter() - begin
+    common.save_numbers("forecast_default", numbers)
+
+
+if __name__ == "__main__":
+    main()
