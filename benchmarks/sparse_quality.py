@@ -189,7 +189,7 @@ def main() -> None:
         sizes = tuple(None if v == "exact" else int(v) for v in args.sizes.split(","))
     print(
         f"learning: {args.learning or gpdm.settings.DEFAULT_LEARNING}; sparse method: "
-        f"{args.sparse_method or gpdm.sparse.DEFAULT_SPARSE_METHOD}"
+        f"{gpdm.Settings(inducing=8, **LEARNING, **SPARSE).sparse}"
     )
     parts = args.parts.split(",")
     if "table2" in parts:

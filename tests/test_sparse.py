@@ -311,7 +311,10 @@ def test_collapsed_inducing_inputs_act_as_one(sparse_model):
 
 
 def test_the_sparse_method_is_stored_resolved_and_older_files_mean_the_bound():
-    assert gpdm.Settings(inducing=8).sparse_method == gpdm.sparse.DEFAULT_SPARSE_METHOD == "dtc"
+    assert gpdm.Settings(inducing=8).sparse_method == "vfe"  # under the well-posed default
+    for learning in ("map", "balanced", "fixed"):
+        dtc = gpdm.Settings(inducing=8, learning=learning).sparse_method
+        assert dtc == gpdm.sparse.DEFAULT_SPARSE_METHOD == "dtc"
     assert gpdm.Settings().sparse_method is None  # an exact model has none
     # a sparse model saved before sparse_method existed learned with Titsias's bound
     assert gpdm.Settings.from_json({"inducing": 8}).sparse_method == "vfe"
@@ -335,14 +338,15 @@ def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
     assert main([*argv, "-o", str(tmp_path / "s.gpdm")]) == 0
     assert main(["info", str(tmp_path / "s.gpdm")]) == 0
     out = capsys.readouterr().out
-    assert "GPs: sparse (DTC), 10 inducing points each" in out
+    # the well-posed default learning's sparse method is Titsias's bound
+    assert "GPs: sparse (Titsias's variational bound), 10 inducing points each" in out
     assert main([*argv[:2], "--inducing", "0", "-o", str(tmp_path / "t.gpdm")]) == 2
-    # Titsias's bound: the setting reaches the fit, the file and gpdm info
-    assert main([*argv, "--sparse-method", "vfe", "-o", str(tmp_path / "v.gpdm")]) == 0
+    # DTC: the setting reaches the fit, the file and gpdm info
+    assert main([*argv, "--sparse-method", "dtc", "-o", str(tmp_path / "v.gpdm")]) == 0
     assert main(["info", str(tmp_path / "v.gpdm")]) == 0
-    assert "GPs: sparse (Titsias's variational bound), 10 inducing" in capsys.readouterr().out
+    assert "GPs: sparse (DTC), 10 inducing" in capsys.readouterr().out
     model = gpdm.GPDM.load(tmp_path / "s.gpdm")
-    assert model.settings().sparse_method == "dtc"  # stored resolved
+    assert model.settings().sparse_method == "vfe"  # stored resolved
     state = model.state_
     settings = {k: v for k, v in state.settings.to_json().items() if k != "latent_dim"}
     again = gpdm.GPDM.from_state(
@@ -355,16 +359,16 @@ def test_the_command_fits_a_sparse_model(tmp_path, capsys, walk):
         **settings,
     )
     assert again.neg_log_posterior() == pytest.approx(model.neg_log_posterior(), rel=1e-12)
-    vfe = gpdm.GPDM.from_state(  # the same parameters under Titsias's bound
+    dtc = gpdm.GPDM.from_state(  # the same parameters under DTC
         Y,
         state.X,
         state.alpha,
         state.beta,
         state.w,
         inducing_inputs=state.inducing,
-        **(settings | {"sparse_method": "vfe"}),
+        **(settings | {"sparse_method": "dtc"}),
     )
-    assert vfe.neg_log_posterior() > model.neg_log_posterior()  # the trace term, > 0
+    assert model.neg_log_posterior() > dtc.neg_log_posterior()  # the bound's trace term, > 0
 
 
 @pytest.mark.parametrize("case", ["first order", "second order ard"])

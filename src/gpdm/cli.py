@@ -1136,7 +1136,8 @@ def _add_model_options(p, what: str) -> None:
         "--sparse-method",
         choices=SPARSE_METHODS,
         help=f"with --inducing: Titsias's variational bound (vfe) or DTC (default "
-        f"{DEFAULT_SPARSE_METHOD}; docs/sparse.md)",
+        f"vfe under --learning well_posed, {DEFAULT_SPARSE_METHOD} under the others; "
+        "docs/sparse.md)",
     )
     p.add_argument(
         "--max-iter",

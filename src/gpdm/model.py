@@ -72,7 +72,8 @@ class GPDM:
             `gpdm.sparse`; time ``O(N M²)``, memory ``O(N M)``; docs/sparse.md).
         sparse_method: a sparse model's objective for its GP terms: ``"vfe"``, Titsias's
             variational bound, or ``"dtc"``, the DTC approximation (docs/sparse.md compares);
-            None: `gpdm.sparse.DEFAULT_SPARSE_METHOD`.
+            None: ``"vfe"`` under ``"well_posed"``, else `gpdm.sparse.DEFAULT_SPARSE_METHOD`
+            (``"dtc"``).
         learning: ``"map"`` (the NIPS paper), ``"balanced"`` (TPAMI's B-GPDM), ``"fixed"``
             (TPAMI's fixed α), ``"two_stage"`` (TPAMI's two-stage MAP), ``"well_posed"`` (a
             posterior with a finite maximum, `gpdm.priors`), or None: the one the options

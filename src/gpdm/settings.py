@@ -54,6 +54,10 @@ TWO_STAGE_SAMPLES, TWO_STAGE_ITERATIONS = 50, 10
 #: the noise floors of ``"well_posed"``: dynamics noise std over the mean latent step, map
 #: noise std over the standardised signal (`gpdm.priors`)
 DYNAMICS_FLOOR, MAP_FLOOR = 0.1, 0.03
+#: a sparse model's objective when none is given, by learning (docs/sparse.md, measured on
+#: TPAMI's Table 2): Titsias's bound under ``"well_posed"``, whose noise floors keep it from the
+#: degeneracy it has under MAP, DTC under the others
+WELL_POSED_SPARSE_METHOD = "vfe"
 #: L-BFGS-B's ``ftol`` when none is given: the well-posed learning stops at a relative decrease
 #: of 1e-8 per iteration (about 1e-4 nats for a walk; docs/model.md), the others at 1e-10
 FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
@@ -143,7 +147,7 @@ class Settings:
             )
         method = self._learning_parts()[0]  # checks learning, balance and fix_dynamics together
         if self.inducing is not None and self.sparse_method is None:  # stored as resolved
-            object.__setattr__(self, "sparse_method", DEFAULT_SPARSE_METHOD)
+            object.__setattr__(self, "sparse_method", _default_sparse_method(method))
         if self.sparse_method is not None:
             check_choice(self.sparse_method, SPARSE_METHODS, "sparse_method")
             if self.inducing is None:
@@ -171,7 +175,7 @@ class Settings:
     def sparse(self) -> str:
         """The objective of a sparse model's GP terms (the default for an exact model, where
         it is not used)."""
-        return self.sparse_method or DEFAULT_SPARSE_METHOD
+        return self.sparse_method or _default_sparse_method(self.method)
 
     @property
     def method(self) -> str:
@@ -335,6 +339,10 @@ class Resolved:
     free_beta: tuple[bool, bool, bool]
     standardize: bool
     ftol: float
+
+
+def _default_sparse_method(method: str) -> str:
+    return WELL_POSED_SPARSE_METHOD if method == "well_posed" else DEFAULT_SPARSE_METHOD
 
 
 def _learning_before_well_posed(values: dict) -> str:

@@ -24,7 +24,11 @@ its predictor is the same. The default, `DEFAULT_SPARSE_METHOD`, is DTC, chosen 
 (docs/sparse.md): under MAP learning the trace term lets the map's noise go to zero once its
 kernel is wide enough for ``Q ≈ K_ff``, and the fills of new sequences were then 5-20 times
 worse than the exact model's at M ≤ 64 (DTC: within 3% at M = 64); under balanced learning the
-two were within a few percent of each other. FITC was not measured.
+two were within a few percent of each other. Under the well-posed learning (`gpdm.priors`, the
+default learning) the order turns: its noise floors keep the bound from that degeneracy, DTC's
+value falls far below the exact objective, and Titsias's bound fills better (TPAMI's Table 2:
+41.43 against DTC's 68.49 at M = 128, 69.71 against 76.52 at M = 64), so a sparse model's
+default method is ``"vfe"`` there (`gpdm.settings`). FITC was not measured.
 
 ``K_uu`` is singular to rounding whenever inducing inputs lie close compared with the kernel's
 width, so it always carries a jitter of `JITTER_FLOOR` times its mean diagonal: constant, so
@@ -44,7 +48,8 @@ from .linalg import LN2PI, cholesky
 
 #: the jitter K_uu always carries, in units of its mean diagonal (module docstring)
 JITTER_FLOOR = 1e-10
-#: the objectives a sparse model can learn with (`sparse_nll`), and the default
+#: the objectives a sparse model can learn with (`sparse_nll`), and the default under the
+#: MAP-type learnings (the well-posed learning's is in `gpdm.settings`)
 SPARSE_METHODS = ("vfe", "dtc")
 DEFAULT_SPARSE_METHOD = "dtc"
 
