@@ -99,6 +99,16 @@ def test_rates_skip_missing_frames():
     assert a.map_rate == pytest.approx(5 * len(kept) / 2 * 0.03**2)
 
 
+def test_rates_need_a_motion():
+    with pytest.raises(InputError, match="the same pose"):
+        _rates([np.ones((10, 3))])
+    every_other = np.arange(30) % 2 == 1
+    with pytest.raises(InputError, match="no two consecutive frames are observed"):
+        _rates([loop_sequence(30, 5)], [every_other])
+    gplvm = _rates([loop_sequence(30, 5)], [every_other], n_pairs=0)  # no dynamics: no step
+    assert gplvm.dynamics_rate == 0
+
+
 def test_objective_does_not_see_the_latent_scale(model):
     """L(m + c(X - m)) = L(X) for every c > 0: the scale along which MAP diverges is gone."""
     s = model.state_.structure

@@ -287,7 +287,6 @@ def structure(
     w_prior_variance: float | None,
     masks: Sequence[np.ndarray] | None,
     sparse_method: str = sparse.DEFAULT_SPARSE_METHOD,
-    priors: Priors | None = None,
 ) -> Structure:
     """The :class:`Structure` of checked settings and sequence ``lengths`` (and their masks)."""
     observed = None
@@ -302,7 +301,6 @@ def structure(
         w_prior_variance=w_prior_variance,
         observed=observed,
         sparse_method=sparse_method,
-        priors=priors,
     )
 
 

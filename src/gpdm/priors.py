@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from .errors import InputError
 from .kernels import DynamicsKernel
 
 #: sd of the normal priors on ln θ: of the kernel scales, and of the inverse squared widths
@@ -127,9 +128,17 @@ def well_posed_priors(
         both = seen[1:] & seen[:-1]
         steps.append(np.linalg.norm(np.diff(Y, axis=0)[both], axis=1))
         poses.append(Y[seen])
-    obs = np.concatenate(poses)
+    obs, steps = np.concatenate(poses), np.concatenate(steps)
     spread = math.sqrt(float(np.mean(np.sum((obs - obs.mean(axis=0)) ** 2, axis=1))))
-    step = float(np.mean(np.concatenate(steps))) / spread * math.sqrt(latent_dim)
+    if not spread > 0:
+        raise InputError("Y: every observed frame is the same pose; there is nothing to learn")
+    if n_pairs and not len(steps):
+        raise InputError(
+            "missing: no two consecutive frames are observed, so the data give no step for "
+            "the well-posed learning's dynamics noise floor; observe some consecutive frames "
+            "or use another learning"
+        )
+    step = float(np.mean(steps)) / spread * math.sqrt(latent_dim) if n_pairs else 0.0
     if velocity_dt is not None:
         step /= velocity_dt
     D = obs.shape[1]
