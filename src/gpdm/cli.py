@@ -342,25 +342,18 @@ def load_file(path: str) -> Loaded:
 # ----------------------------------------------------------------- fit
 
 
-def _positive(text: str) -> float:
+def _positive(text: str, expected: str = "a positive number") -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not 0 < value < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return value
 
 
 def _balance(text: str) -> float | str:
-    if text == "auto":
-        return "auto"
-    try:
-        return _positive(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(
-            f"expected 'auto' or a positive number, got {text!r}"
-        ) from None
+    return "auto" if text == "auto" else _positive(text, "'auto' or a positive number")
 
 
 def _alpha_values(text: str) -> tuple[float, ...]:
@@ -1139,13 +1132,7 @@ def _add_model_options(p, what: str) -> None:
         f"vfe under --learning well_posed, {DEFAULT_SPARSE_METHOD} under the others; "
         "docs/sparse.md)",
     )
-    p.add_argument(
-        "--max-iter",
-        type=_count(1),
-        default=MAX_ITER,
-        metavar="N",
-        help=f"most L-BFGS iterations (default {MAX_ITER}, the library's)",
-    )
+    _add_max_iter(p)
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of random choices")
 
 
@@ -1225,6 +1212,16 @@ def _add_info(sub) -> None:
     p.add_argument("model", metavar="MODEL")
 
 
+def _add_max_iter(p) -> None:
+    p.add_argument(
+        "--max-iter",
+        type=_count(1),
+        default=MAX_ITER,
+        metavar="N",
+        help=f"most L-BFGS iterations (default {MAX_ITER}, the library's)",
+    )
+
+
 def _add_demo(sub) -> None:
     p = _subparser(sub, "demo", "fit, generate and draw a walk (offline)", DEMO_EXAMPLES, _demo)
     p.add_argument("-o", "--output", default="gpdm-demo", metavar="DIR", help="output folder")
@@ -1232,13 +1229,7 @@ def _add_demo(sub) -> None:
     p.add_argument("--amc", metavar="FILE", help="an AMC file instead (with --asf)")
     p.add_argument("--asf", metavar="FILE", help="its ASF skeleton")
     p.add_argument("--frames", type=int, default=160, help="frames of the synthetic walk")
-    p.add_argument(
-        "--max-iter",
-        type=_count(1),
-        default=MAX_ITER,
-        metavar="N",
-        help=f"most L-BFGS iterations (default {MAX_ITER})",
-    )
+    _add_max_iter(p)
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the synthetic walk")
 
 

@@ -223,9 +223,9 @@ class GPDM:
         Xs = as_sequences(X_list, "X_list")
         model = cls(latent_dim=Xs[0].shape[1], **settings)
         Ys, masks = with_masks(Y_list, missing, "Y_list")
+        observed = np.ones(sum(map(len, Ys)), bool) if masks is None else ~np.concatenate(masks)
         if mean is None:
-            observed = None if masks is None else ~np.concatenate(masks)
-            mean = np.concatenate(Ys)[slice(None) if observed is None else observed].mean(0)
+            mean = np.concatenate(Ys)[observed].mean(0)
         mean = finite_array(mean, "mean").reshape(-1)
         if mean.shape != (Ys[0].shape[1],):
             raise InputError(f"mean: expected {Ys[0].shape[1]} values, got shape {mean.shape}")
@@ -233,7 +233,6 @@ class GPDM:
         Yc = centre(Ys, masks, mean)
         scale = 1.0
         if settings.resolve(len(mean)).standardize:  # the scale a fit of these data divides by
-            observed = np.ones(sum(map(len, Ys)), bool) if masks is None else ~np.concatenate(masks)
             scale = data_scale(np.concatenate(Yc)[observed])
         model.state_ = FittedState.build(
             settings, Yc, Xs, alpha, beta, w, mean, masks, scale=scale, inducing=inducing_inputs
