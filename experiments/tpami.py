@@ -153,7 +153,7 @@ def main() -> None:
         before = json.loads((common.OUT / "tpami.json").read_text())
         kept = before["learnings"]
         refitted = sum(n["seconds"] + n["fill_seconds"] for k, n in kept.items() if k in chosen)
-        kept_seconds = before["seconds"] - refitted  # the time the kept numbers took
+        kept_seconds = before["seconds"] - refitted
     start = time.perf_counter()
     encoder = gpdm.mocap.PoseEncoder(preset="wang50")
     train = training_data(encoder)
@@ -188,7 +188,10 @@ def main() -> None:
         }
         models[learning] = model
         print(f"{learning}: {seconds:.0f} s, fill average {fills['average']:.2f}", flush=True)
-    numbers["seconds"] = time.perf_counter() - start + kept_seconds
+    numbers["seconds"] = time.perf_counter() - start
+    if kept:  # the earlier run's time, with the refitted learnings' fits and fills replaced
+        refits = (numbers["learnings"][n] for n in chosen)
+        numbers["seconds"] = kept_seconds + sum(n["seconds"] + n["fill_seconds"] for n in refits)
     for name, base in numbers["baselines"].items():
         print(f"{name}: fill average {base['average']:.2f}")
     if unavailable:
