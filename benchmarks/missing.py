@@ -54,7 +54,7 @@ CMU = Path(
 
 MODELS = {
     # the constructor's defaults (the well-posed learning), with its own max_iter
-    "default": (dict(max_iter=gpdm.Settings.max_iter), (1e-6, 1e6)),
+    "default": (dict(max_iter=None), (1e-6, 1e6)),
     "MAP lin+RBF": (dict(learning="map", dynamics="linear+rbf"), (1e-6, 1e6)),
     "MAP linear": (dict(learning="map", dynamics="linear"), (1e-6, 1e6)),
     "bal lin+RBF": (dict(learning="balanced", dynamics="linear+rbf"), (1e-6, 1e4)),

@@ -94,7 +94,7 @@ def cmu(trials, step: int, preset: str):
     return gpdm.mocap.PoseEncoder(preset).fit_transform(motions)
 
 
-def table2(max_iter: int, sizes=SIZES) -> None:
+def table2(max_iter: int | None, sizes=SIZES) -> None:
     encoder = gpdm.mocap.PoseEncoder("wang50")
     train = tpami.training_data(encoder)
     tests, _ = tpami.test_data(encoder)
@@ -121,7 +121,7 @@ def table2(max_iter: int, sizes=SIZES) -> None:
         print(f"  {name(M):<8} fill {error:6.2f}  ({seconds:.0f} s, {model.n_iter_} it{extra})")
 
 
-def walks(trials, label: str, sizes, max_iter: int) -> None:
+def walks(trials, label: str, sizes, max_iter: int | None) -> None:
     Ys = cmu(trials, 4, "nips62")
     print(f"{label} ({len(Ys)} sequences, {sum(map(len, Ys))} frames at 30 Hz): generation")
     exact_value = None
@@ -144,7 +144,7 @@ def walks(trials, label: str, sizes, max_iter: int) -> None:
         )
 
 
-def gap_fill(max_iter: int, sizes=SIZES) -> None:
+def gap_fill(max_iter: int | None, sizes=SIZES) -> None:
     Y = cmu(["07_01"], 2, "nips62")[0]
     missing = np.zeros(len(Y), bool)
     missing[54:104] = True
@@ -164,7 +164,7 @@ def gap_fill(max_iter: int, sizes=SIZES) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-iter", type=int, default=1000)
+    parser.add_argument("--max-iter", type=int, default=None, help="default: the learning's")
     parser.add_argument("--quick", action="store_true", help="20 iterations, a smoke test")
     parser.add_argument(
         "--learning",

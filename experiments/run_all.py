@@ -656,10 +656,15 @@ def forecast_prose(f: dict, j: dict | None) -> list[str]:
     return [text, ""]
 
 
+def _setting(value) -> str:
+    """A setting as written in Python: strings in double quotes, None as None."""
+    return "None" if value is None else json.dumps(value)
+
+
 def missing_section(m: dict) -> list[str]:
     models = list(m["models"])
     learning = listing(
-        f"{name} (`{', '.join(f'{k}={json.dumps(v)}' for k, v in n['settings'].items())}`, box "
+        f"{name} (`{', '.join(f'{k}={_setting(v)}' for k, v in n['settings'].items())}`, box "
         f"{box(n['hyper_bounds'])})"
         for name, n in m["models"].items()
     )

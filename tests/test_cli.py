@@ -105,6 +105,18 @@ def test_fit_settings_from_options(work, capsys):
     assert m.metadata["extra"]["subsample"] == 2
 
 
+def test_fit_back_constraint_from_options(work, capsys):
+    for choice, shown in (("none", False), (None, True)):
+        out_file = work / f"bc-{choice}.gpdm"
+        options = ["--max-iter", "3"] + ([] if choice is None else ["--back-constraint", choice])
+        status, out, _ = _run(capsys, "fit", work / "walk.bvh", *options, "-o", out_file)
+        assert status == 0, out
+        model = load_file(out_file).model
+        assert model.state_.settings.latent_constraint == ("linear" if shown else "none")
+        status, out, _ = _run(capsys, "info", out_file)
+        assert ("observed latents linear in the poses" in out) == shown
+
+
 def test_fit_well_posed_floors_from_options(work, capsys):
     out_file = work / "floors.gpdm"
     options = ["--dynamics-floor", "0.2", "--map-floor", "0.05", "--max-iter", "3"]

@@ -494,7 +494,10 @@ def test_an_interrupted_fit_keeps_the_old_output(work, tmp_path, signum, delay, 
     (tmp_path / "walk.bvh").write_bytes((work / "walk.bvh").read_bytes())
     (tmp_path / "out.gpdm").write_text("old model\n")
     # the progress bar prints a line at each tenth: after 500 iterations, while the fit runs
-    process = _command(tmp_path, "fit", "walk.bvh", "--max-iter", "5000", "-o", "out.gpdm")
+    # (MAP: it runs to max_iter; the default converges in a few hundred iterations)
+    process = _command(
+        tmp_path, "fit", "walk.bvh", "--learning", "map", "--max-iter", "5000", "-o", "out.gpdm"
+    )
     if delay == "fitting":
         assert "500/5000" in process.stderr.readline()
     else:

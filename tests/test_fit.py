@@ -39,9 +39,9 @@ def _free_gradient(model):
 
 def test_fit_lowers_objective_monotonically():
     Y = loop_sequence(40, 8)
-    model = gpdm.GPDM(latent_dim=3).fit(Y, max_iter=200)
+    model = gpdm.GPDM(latent_dim=3).fit(Y, max_iter=60)  # it converges in about 100
     h = model.history_
-    assert len(h) == model.n_iter_ == 200
+    assert len(h) == model.n_iter_ == 60
     assert np.all(np.diff(h) <= 1e-9 * np.abs(h[:-1]))
     assert model.value_ < h[0]
     assert model.value_ == pytest.approx(model.neg_log_posterior(), rel=1e-12)
@@ -51,7 +51,9 @@ def test_fit_lowers_objective_monotonically():
 
 @pytest.mark.parametrize(
     "settings",
-    [dict(dynamics=None), dict(fix_dynamics=(0.2, 1.0, 0.5, 10.0))],
+    # free latents: the gradient over every X vanishes (test_well_posed checks the
+    # back-constrained stationary point)
+    [dict(dynamics=None, back_constraint="none"), dict(fix_dynamics=(0.2, 1.0, 0.5, 10.0))],
     ids=["gplvm", "fixed-dynamics"],
 )
 def test_fit_converges_to_a_stationary_point(settings):

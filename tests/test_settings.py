@@ -49,6 +49,25 @@ def test_fit_overrides_are_recorded_in_the_state():
 
 
 @pytest.mark.parametrize(
+    "settings, max_iter, ftol",
+    [
+        ({}, 5000, 1e-8),
+        ({"learning": "map"}, 1000, 1e-10),
+        ({"learning": "fixed"}, 1000, 1e-10),
+        ({"max_iter": 40, "ftol": 1e-6}, 40, 1e-6),
+        ({"learning": "balanced", "max_iter": 7000}, 7000, 1e-10),
+    ],
+)
+def test_iteration_budget_and_tolerance_follow_the_learning(settings, max_iter, ftol):
+    """None means the learning's own: the well-posed learning stops at its optimum, so its
+    budget is a guard; the others run to theirs. The file keeps None (the setting as given)."""
+    s = Settings(**settings)
+    assert s.max_iterations == max_iter
+    assert (s.resolve(5).max_iter, s.resolve(5).ftol) == (max_iter, ftol)
+    assert Settings.from_json(s.to_json()).max_iterations == max_iter
+
+
+@pytest.mark.parametrize(
     "settings, method, balance, held",
     [
         ({}, "well_posed", 1.0, None),

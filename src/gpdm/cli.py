@@ -34,13 +34,18 @@ from .files import Output, Source
 from .interrupts import Interrupted, check_interrupted, end_interrupted_command, interrupt_policy
 from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
-from .settings import DYNAMICS_FLOOR, HYPER_RANGE, LEARNINGS, MAP_FLOOR, Settings
+from .settings import (
+    BACK_CONSTRAINTS,
+    DYNAMICS_FLOOR,
+    HYPER_RANGE,
+    LEARNINGS,
+    MAP_FLOOR,
+    MAX_ITER,
+    WELL_POSED_MAX_ITER,
+)
 from .sparse import DEFAULT_SPARSE_METHOD, SPARSE_METHODS
 from .validate import check_size
 from .version import __version__
-
-#: the library's iteration limit, which the commands use too
-MAX_ITER = Settings.max_iter
 
 EXIT_BUG = 1
 EXIT_USAGE = 2
@@ -417,7 +422,7 @@ def run_fit(Ys: list[np.ndarray], *, missing=None, label: str = "gpdm fit", **se
     from .model import GPDM
 
     model = GPDM(**settings)
-    bar = ProgressBar(model.max_iter, label)
+    bar = ProgressBar(model.settings().max_iterations, label)
     start = time.perf_counter()
     try:
         model.fit(Ys, missing=missing, callback=bar)
@@ -457,6 +462,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "hyper_bounds": args.bounds,
         "inducing": args.inducing,
         "sparse_method": args.sparse_method,
+        "back_constraint": args.back_constraint,
         **{k: v for k in ("dynamics_floor", "map_floor") if (v := getattr(args, k)) is not None},
     }
 
@@ -1098,6 +1104,13 @@ def _add_model_options(p, what: str) -> None:
         f"the standardised signal (default {MAP_FLOOR:g})",
     )
     p.add_argument(
+        "--back-constraint",
+        choices=BACK_CONSTRAINTS,
+        help="linear: each observed frame's latent point is a linear function of its pose, so "
+        "the cycles of a motion stay together (default with well_posed); none: every point "
+        "free (the paper; default with the other learnings)",
+    )
+    p.add_argument(
         "--balance",
         type=_balance,
         metavar="auto|X",
@@ -1216,9 +1229,10 @@ def _add_max_iter(p) -> None:
     p.add_argument(
         "--max-iter",
         type=_count(1),
-        default=MAX_ITER,
+        default=None,
         metavar="N",
-        help=f"most L-BFGS iterations (default {MAX_ITER}, the library's)",
+        help=f"most L-BFGS iterations (default the library's: {WELL_POSED_MAX_ITER} for "
+        f"well_posed, which stops at its optimum, {MAX_ITER} for the others)",
     )
 
 

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .init import gaps, interpolate_in_time, pca_latents, random_latents
+from .init import gaps, interpolate_in_time, pca_latents, random_latents, span_basis
 from .kernels import map_gram
 from .linalg import CholeskyError, JitterWarning, logdet_inverse
 from .objective import Structure, dynamics_data, neg_log_posterior_parts
@@ -55,6 +55,9 @@ class Packing:
         free_w: ``ln w`` is part of θ (``w_update="gradient"``).
         inducing: the shapes of a sparse model's inducing inputs ``(U_Y, U_X)`` (``U_X``
             ``(0, 0)`` without dynamics), learned with X; empty for the exact model.
+        n_basis: the columns ``r`` of the linear back-constraint's basis (0: free latents).
+            Then θ holds ``C (r, d)`` for the observed frames, ``X_obs = U C``, and the
+            latent points of the ``n_missing`` unobserved frames, free.
     """
 
     n_frames: int
@@ -65,10 +68,13 @@ class Packing:
     free_beta: tuple[bool, bool, bool]
     free_w: bool
     inducing: tuple[tuple[int, int], ...] = ()
+    n_basis: int = 0
+    n_missing: int = 0
 
     def sizes(self) -> tuple[int, int, int, int, int]:
+        rows = self.n_basis + self.n_missing if self.n_basis else self.n_frames
         return (
-            self.n_frames * self.latent_dim,
+            rows * self.latent_dim,
             sum(m * w for m, w in self.inducing),
             self.n_alpha if self.free_alpha else 0,
             sum(self.free_beta),
@@ -81,9 +87,14 @@ class Packing:
         box = (math.log(low), math.log(high))
         return [(None, None)] * (nX + nU) + [box] * (na + nb) + [(None, None)] * nw
 
-    def pack(self, X, alpha, beta, w, inducing=None) -> np.ndarray:
-        """``θ`` from full parameter values."""
-        parts = [np.ravel(X)]
+    def pack(self, X, alpha, beta, w, inducing=None, basis=None, rows=None) -> np.ndarray:
+        """``θ`` from full parameter values; with a ``basis`` (`Packing.n_basis`), the observed
+        rows of X enter as their coordinates ``Uᵀ X_obs`` (their projection onto the span)."""
+        if basis is None:
+            parts = [np.ravel(X)]
+        else:
+            observed, missing = rows
+            parts = [np.ravel(basis.T @ X[observed]), np.ravel(X[missing])]
         parts += [np.ravel(u) for u in inducing or () if u is not None]
         if self.free_alpha:
             parts.append(np.log(alpha))
@@ -92,11 +103,18 @@ class Packing:
             parts.append(np.log(np.abs(w)))
         return np.concatenate(parts)
 
-    def unpack(self, theta, alpha, beta, w):
+    def unpack(self, theta, alpha, beta, w, basis=None, rows=None):
         """Full ``(X, α, β, w, inducing)`` from θ; the given ``alpha, beta, w`` fill the fixed
-        slots; ``inducing`` is None for the exact model."""
+        slots; ``inducing`` is None for the exact model. ``basis (N_obs, r)`` and ``rows``
+        (`latent_rows`) as given to `pack`."""
         nX, _, na, nb, nw = self.sizes()
-        X = theta[:nX].reshape(self.n_frames, self.latent_dim)
+        if basis is None:
+            X = theta[:nX].reshape(self.n_frames, self.latent_dim)
+        else:
+            d, observed, missing = self.latent_dim, *rows
+            X_obs = basis @ theta[: self.n_basis * d].reshape(self.n_basis, d)
+            X = jnp.zeros((self.n_frames, d), X_obs.dtype).at[observed].set(X_obs)
+            X = X.at[missing].set(theta[self.n_basis * d : nX].reshape(len(missing), d))
         i = nX
         inducing = None
         if self.inducing:
@@ -117,13 +135,20 @@ class Packing:
         return X, alpha, beta, w, inducing
 
 
-def _packed(theta, alpha, beta, w, Y, s: Structure, p: Packing):
-    X, alpha, beta, w, inducing = p.unpack(theta, alpha, beta, w)
+def latent_rows(s: Structure) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the frames in the map term (observed) and of the others (missing)."""
+    observed = s.observed_index()
+    return observed, np.setdiff1d(np.arange(s.n_frames), observed)
+
+
+def _packed(theta, alpha, beta, w, Y, basis, s: Structure, p: Packing):
+    rows = None if basis is None else latent_rows(s)
+    X, alpha, beta, w, inducing = p.unpack(theta, alpha, beta, w, basis, rows)
     parts = neg_log_posterior_parts(X, alpha, beta, w, Y, s, inducing)
     return parts["total"], parts["jitter"]
 
 
-_value_and_grad = jax.jit(jax.value_and_grad(_packed, has_aux=True), static_argnums=(5, 6))
+_value_and_grad = jax.jit(jax.value_and_grad(_packed, has_aux=True), static_argnums=(6, 7))
 
 
 @jax.jit
@@ -170,6 +195,7 @@ def fit_map(
     hyper_bounds: tuple[float, float] = (1e-6, 1e6),
     callback: Callable[[int, float], object] | None = None,
     inducing0: tuple[np.ndarray, np.ndarray | None] | None = None,
+    basis: np.ndarray | None = None,
 ) -> FitResult:
     """Minimise the negative log posterior from ``(X0, α0, β0, w0)``.
 
@@ -193,6 +219,11 @@ def fit_map(
             True stops the fit.
         inducing0: a sparse model's initial inducing inputs ``(U_Y, U_X or None)``, learned
             with X (`gpdm.sparse`); None for the exact model.
+        basis: the linear back-constraint's orthonormal basis ``U (N_obs, r)`` of the span of
+            the observed poses (`gpdm.init.span_basis`; rows in ``s.observed`` order): the
+            observed frames' latent points are ``X_obs = U C`` (linear functions of their
+            poses), the missing frames' are free; ``X0`` is projected onto the span. None:
+            every latent point free.
 
     Returns:
         A :class:`FitResult`.
@@ -200,9 +231,20 @@ def fit_map(
     check_choice(w_update, ("gradient", "closed_form", "fixed"), "w_update")
     N, d = X0.shape
     shapes = () if inducing0 is None else tuple((0, 0) if u is None else u.shape for u in inducing0)
+    rows = None if basis is None else latent_rows(s)
     p = Packing(
-        N, d, Y.shape[1], len(alpha0), free_alpha, tuple(free_beta), w_update == "gradient", shapes
+        N,
+        d,
+        Y.shape[1],
+        len(alpha0),
+        free_alpha,
+        tuple(free_beta),
+        w_update == "gradient",
+        shapes,
+        n_basis=0 if basis is None else basis.shape[1],
+        n_missing=0 if basis is None else len(rows[1]),
     )
+    basis_j = None if basis is None else jnp.asarray(basis)
     consts = [jnp.asarray(alpha0), jnp.asarray(beta0), jnp.asarray(w0)]
     Yj = jnp.asarray(Y)
     seen = Evaluations()
@@ -210,7 +252,7 @@ def fit_map(
     stopped = False
 
     def value_and_grad(theta):
-        return _value_and_grad(theta, *consts, Yj, s, p)
+        return _value_and_grad(theta, *consts, Yj, basis_j, s, p)
 
     def on_iteration(intermediate_result):
         nonlocal stopped
@@ -219,7 +261,7 @@ def fit_map(
             stopped = True
             raise StopIteration
 
-    theta = p.pack(X0, alpha0, beta0, w0, inducing0)
+    theta = p.pack(X0, alpha0, beta0, w0, inducing0, basis, rows)
     fun = guarded(value_and_grad, theta.shape, seen)
     bounds = p.bounds(*hyper_bounds)  # L-BFGS-B clips the start into the box
     if not math.isfinite(float(value_and_grad(jnp.asarray(theta))[0][0])):
@@ -232,7 +274,7 @@ def fit_map(
     alternate = w_update == "closed_form"
     while len(history) < max_iter and not stopped:
         if alternate:
-            X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts)
+            X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts, basis_j, rows)
             if s.priors is not None:
                 X = unit_scale(X)[0]
             consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
@@ -247,7 +289,7 @@ def fit_map(
         converged = bool(res.success)
         if not alternate or res.nit == 0 or (converged and res.nit <= 1):
             break
-    X, alpha, beta, w, inducing = p.unpack(theta, *consts)
+    X, alpha, beta, w, inducing = p.unpack(theta, *consts, basis_j, rows)
     if s.priors is not None:  # the well-posed objective saw the latents at unit scale
         X, *scaled = unit_scale(X, *(inducing or ()))
         inducing = None if inducing is None else tuple(scaled)
@@ -359,7 +401,7 @@ def learn(
     inducing0 = None if settings.inducing is None else initial_inducing(X0, s, settings.inducing)
     # the optimiser works on Y / scale; what it reports is shifted back to the data's units
     shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
-    bar = ProgressBar(settings.max_iter, "gpdm fit") if progress else None
+    bar = ProgressBar(resolved.max_iter, "gpdm fit") if progress else None
     try:
         result = fit_map(
             Y_fit,
@@ -372,12 +414,13 @@ def learn(
             free_beta=free_beta,
             w_update=w_update,
             w_every=settings.w_every,
-            max_iter=settings.max_iter,
+            max_iter=resolved.max_iter,
             ftol=resolved.ftol,
             gtol=settings.gtol,
             hyper_bounds=settings.hyper_bounds,
             callback=_reporting(shift, bar, callback),
             inducing0=inducing0,
+            basis=span_basis(Y_fit) if resolved.back_constraint == "linear" else None,
         )
     finally:
         if bar is not None:

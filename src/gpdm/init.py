@@ -29,6 +29,16 @@ def pca_latents(Y: np.ndarray, latent_dim: int) -> np.ndarray:
     return Y @ U / np.sqrt(lam)
 
 
+def span_basis(Y: np.ndarray) -> np.ndarray:
+    """An orthonormal basis ``U (N, r)`` of the span of the columns of centred poses ``Y (N, D)``
+    (the left singular vectors with singular values above ``1e-6`` of the largest, the
+    tolerance of `pca_latents`). Latent points ``X = U C`` are linear functions of the poses,
+    ``X = Y B``: the linear back-constraint (Lawrence & Quiñonero-Candela 2006), under which
+    frames with nearly the same pose get nearly the same latent point."""
+    U, sv, _ = np.linalg.svd(Y, full_matrices=False)
+    return U[:, sv > 1e-6 * sv[0]]
+
+
 def random_latents(n_frames: int, latent_dim: int, seed: int) -> np.ndarray:
     """Standard normal latent points ``(n_frames, latent_dim)`` from ``seed``."""
     return np.random.default_rng(seed).standard_normal((n_frames, latent_dim))

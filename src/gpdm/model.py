@@ -94,8 +94,16 @@ class GPDM:
         w_update: ``"gradient"`` (joint L-BFGS, default) or ``"closed_form"`` (alternate the
             exact W step with ``w_every`` L-BFGS iterations, as the reference implementation).
         init: ``"pca"`` (whitened PCA, as the reference) or ``"random"`` (from ``seed``).
+        back_constraint: ``"linear"``: the observed frames' latent points are linear
+            functions of their poses, ``X = Y B`` (the back-constraint of Lawrence &
+            Quiñonero-Candela 2006, linear), so that frames with nearly the same pose get nearly
+            the same latent point and the cycles of a motion do not drift apart; missing
+            frames' points stay free. ``"none"``: every point free (the paper). None (default):
+            ``"linear"`` for ``"well_posed"``, else ``"none"``; ``"two_stage"`` samples every
+            point and takes ``"none"`` only.
         seed: seed of random choices.
-        max_iter, ftol, gtol: the most L-BFGS iterations; stop when the relative decrease of L
+        max_iter, ftol, gtol: the most L-BFGS iterations (None: 5000 for ``"well_posed"``,
+            whose fits stop at their optimum, else 1000); stop when the relative decrease of L
             is below ``ftol`` (None: 1e-8 for ``"well_posed"``, else 1e-10) or the largest
             projected gradient entry below ``gtol``.
         two_stage_gaps: ``"auto"`` (default: on when a gap of missing frames is longer than
@@ -177,7 +185,9 @@ class GPDM:
             encoder: the `PoseEncoder` that made ``Y`` from motions, when ``missing`` marks lost
                 motion frames: the masks are widened to the encoded frames those corrupt
                 (`PoseEncoder.missing_frames`).
-            X_init: initial latent arrays ``(T_i, d)``, instead of the ``init`` setting.
+            X_init: initial latent arrays ``(T_i, d)``, instead of the ``init`` setting (under
+                ``back_constraint="linear"`` the observed frames' rows start at their
+                projection onto the linear functions of the poses).
             max_iter, seed: override those settings for this fit (the state records them).
             progress: show a progress bar with the objective on stderr as it runs.
             callback: ``callback(iteration, value)`` after each iteration; return True to stop.

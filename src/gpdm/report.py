@@ -63,6 +63,11 @@ def format_info(saved, path: str) -> str:
     lines.append(
         f"learning: {state.settings.method}"
         + (f", on the data over the scale {state.scale:.6g}" if state.scale != 1 else "")
+        + (
+            "; observed latents linear in the poses (back_constraint='linear')"
+            if state.settings.latent_constraint == "linear"
+            else ""
+        )
     )
     priors = state.structure.priors
     if priors is not None:

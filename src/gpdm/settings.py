@@ -46,6 +46,9 @@ from .validate import (
 LEARNINGS = ("map", "balanced", "fixed", "two_stage", "well_posed")
 DEFAULT_LEARNING = "well_posed"
 W_UPDATES = ("gradient", "closed_form")
+#: ``"linear"``: the observed frames' latent points are linear functions of their poses
+#: (`gpdm.init.span_basis`); ``"none"``: every latent point free
+BACK_CONSTRAINTS = ("none", "linear")
 INITS = ("pca", "random")
 #: the widest box for the hyperparameters: outside it the kernel matrices overflow
 HYPER_RANGE = (1e-100, 1e100)
@@ -61,6 +64,10 @@ WELL_POSED_SPARSE_METHOD = "vfe"
 #: L-BFGS-B's ``ftol`` when none is given: the well-posed learning stops at a relative decrease
 #: of 1e-8 per iteration (about 1e-4 nats for a walk; docs/model.md), the others at 1e-10
 FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
+#: L-BFGS iterations when ``max_iter`` is None: the well-posed learning stops at its optimum
+#: (the walks of ``benchmarks/generation.py`` in 300-2750 iterations), so its budget is only a
+#: guard; the others have no finite optimum and run to their budget
+MAX_ITER, WELL_POSED_MAX_ITER = 1000, 5000
 
 
 def _optional_tuple(value):
@@ -97,8 +104,9 @@ class Settings:
     w_update: str = "gradient"
     w_every: int = 10
     init: str = "pca"
+    back_constraint: str | None = None
     seed: int = 0
-    max_iter: int = 1000
+    max_iter: int | None = None
     ftol: float | None = None
     gtol: float = 1e-6
     two_stage_gaps: bool | str = "auto"
@@ -131,9 +139,12 @@ class Settings:
             positive_vector(self.alpha_init, kernel.n_alpha, "alpha_init", kernel.param_names)
         check_choice(self.w_update, W_UPDATES, "w_update")
         check_choice(self.init, INITS, "init")
+        if self.back_constraint is not None:
+            check_choice(self.back_constraint, BACK_CONSTRAINTS, "back_constraint")
         check_count(self.w_every, "w_every")
         check_count(self.seed, "seed", least=0)
-        check_count(self.max_iter, "max_iter")
+        if self.max_iter is not None:
+            check_count(self.max_iter, "max_iter")
         if self.ftol is not None:
             positive_float(self.ftol, "ftol")
         positive_float(self.gtol, "gtol")
@@ -178,6 +189,20 @@ class Settings:
         return self.sparse_method or _default_sparse_method(self.method)
 
     @property
+    def max_iterations(self) -> int:
+        """The most L-BFGS iterations of a fit: ``max_iter``, or the learning's default."""
+        if self.max_iter is not None:
+            return self.max_iter
+        return WELL_POSED_MAX_ITER if self.method == "well_posed" else MAX_ITER
+
+    @property
+    def latent_constraint(self) -> str:
+        """The back-constraint of a fit: ``back_constraint``, or the learning's default."""
+        if self.back_constraint is not None:
+            return self.back_constraint
+        return "linear" if self.method == "well_posed" else "none"
+
+    @property
     def method(self) -> str:
         """The learning method, ``learning`` or the one the options imply (module docstring)."""
         return self._learning_parts()[0]
@@ -219,6 +244,12 @@ class Settings:
             raise InputError(
                 f"dynamics_floor and map_floor belong to learning='well_posed', not {method!r}; "
                 "leave them at their defaults or set learning='well_posed'"
+            )
+        if self.back_constraint == "linear" and method == "two_stage":
+            raise InputError(
+                "back_constraint='linear' does not go with learning='two_stage', whose HMC "
+                "samples every latent point freely; leave back_constraint unset or use another "
+                "learning"
             )
         if given_fixed and method != "fixed":
             raise InputError(
@@ -279,6 +310,8 @@ class Settings:
             free_beta=(not self.fix_beta1, True, True),
             standardize=method != "map",
             ftol=self.ftol or (WELL_POSED_FTOL if method == "well_posed" else FTOL),
+            max_iter=self.max_iterations,
+            back_constraint=self.latent_constraint,
         )
 
     # ------------------------------------------------------------- changes and files
@@ -304,7 +337,7 @@ class Settings:
         ``fix_dynamics`` as for ``learning=None``; ``fix_dynamics=False`` meant "learn α".
         Sparse models saved before ``sparse_method`` existed learned with Titsias's bound.
         Files that stored ``learning`` as None were written when the default learning was
-        ``"map"``, and load as such.
+        ``"map"``, and load as such; files without ``back_constraint`` learned free latents.
         """
         if not isinstance(data, dict):
             raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
@@ -313,6 +346,8 @@ class Settings:
             values["fix_dynamics"] = None
         if values.get("learning") is None:  # written before ``learning`` was stored resolved
             values["learning"] = _learning_before_well_posed(values)
+        if "back_constraint" not in values:  # written before it existed: free latents
+            values["back_constraint"] = "none"
         if values.get("inducing") is not None and "sparse_method" not in values:
             values["sparse_method"] = "vfe"
         return settings_from(values)
@@ -329,6 +364,9 @@ class Resolved:
         standardize: learn on the data divided by one scale (`gpdm.fit.learn`): every
             learning but ``"map"``, which is the NIPS paper's objective in the data's units.
         ftol: L-BFGS-B's relative-decrease tolerance (``ftol``, or the learning's default).
+        max_iter: the most L-BFGS iterations (``max_iter``, or the learning's default).
+        back_constraint: ``back_constraint``, or the learning's default (``"linear"`` for
+            ``"well_posed"``, else ``"none"``).
     """
 
     method: str
@@ -339,6 +377,8 @@ class Resolved:
     free_beta: tuple[bool, bool, bool]
     standardize: bool
     ftol: float
+    max_iter: int
+    back_constraint: str
 
 
 def _default_sparse_method(method: str) -> str:
