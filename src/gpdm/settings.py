@@ -55,8 +55,10 @@ HYPER_RANGE = (1e-100, 1e100)
 #: TPAMI's R (HMC samples of X per E-step) and I (outer EM iterations) for ``"two_stage"``
 TWO_STAGE_SAMPLES, TWO_STAGE_ITERATIONS = 50, 10
 #: the noise floors of ``"well_posed"``: dynamics noise std over the mean latent step, map
-#: noise std over the standardised signal (`gpdm.priors`)
-DYNAMICS_FLOOR, MAP_FLOOR = 0.1, 0.03
+#: noise std over the standardised signal (`gpdm.priors`); 0.1 for the map is the level of
+#: frame-level jitter in motion capture (the content above 10 Hz of the 25 CMU walks at 60 Hz
+#: is 5-14% of the signal, median 11%), which a map should not learn
+DYNAMICS_FLOOR, MAP_FLOOR = 0.1, 0.1
 #: a sparse model's objective when none is given, by learning (docs/sparse.md, measured on
 #: TPAMI's Table 2): Titsias's bound under ``"well_posed"``, whose noise floors keep it from the
 #: degeneracy it has under MAP, DTC under the others
@@ -65,8 +67,8 @@ WELL_POSED_SPARSE_METHOD = "vfe"
 #: of 1e-8 per iteration (about 1e-4 nats for a walk; docs/model.md), the others at 1e-10
 FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
 #: L-BFGS iterations when ``max_iter`` is None: the well-posed learning stops at its optimum
-#: (the walks of ``benchmarks/generation.py`` in 300-2750 iterations), so its budget is only a
-#: guard; the others have no finite optimum and run to their budget
+#: (the walks of ``benchmarks/generation.py`` in 193-489 iterations, up to 2750 with free
+#: latents), so its budget is only a guard; the others have no finite optimum and run to it
 MAX_ITER, WELL_POSED_MAX_ITER = 1000, 5000
 
 
