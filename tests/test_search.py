@@ -288,7 +288,7 @@ def test_fit_each_fits_one_model_per_sequence(Y):
 def cluster():
     distributed = pytest.importorskip("distributed", reason="pip install 'gpdm[dask]'")
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         yield cluster
 

@@ -67,7 +67,7 @@ WELL_POSED_SPARSE_METHOD = "vfe"
 #: of 1e-8 per iteration (about 1e-4 nats for a walk; docs/model.md), the others at 1e-10
 FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
 #: L-BFGS iterations when ``max_iter`` is None: the well-posed learning stops at its optimum
-#: (the walks of ``benchmarks/generation.py`` in 193-489 iterations, up to 2750 with free
+#: (the walks of ``benchmarks/generation.py`` in 155-351 iterations, up to 2750 with free
 #: latents), so its budget is only a guard; the others have no finite optimum and run to it
 MAX_ITER, WELL_POSED_MAX_ITER = 1000, 5000
 
