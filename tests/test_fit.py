@@ -51,7 +51,7 @@ def test_fit_lowers_objective_monotonically():
 
 @pytest.mark.parametrize(
     "settings",
-    # free latents: the gradient over every X vanishes (test_well_posed checks the
+    # free latents: the gradient over every X vanishes (test_back_constraint checks the
     # back-constrained stationary point)
     [dict(dynamics=None, back_constraint="none"), dict(fix_dynamics=(0.2, 1.0, 0.5, 10.0))],
     ids=["gplvm", "fixed-dynamics"],
