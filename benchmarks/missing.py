@@ -6,8 +6,8 @@ with the gap and prints the RMS error of the filled frames (per-frame Euclidean 
 and k-NN (see ``baselines.py``) on the same gap. Four GPDMs, each with gpdm's default
 two-stage learning for gaps over 15 frames:
 
-- ``default``: the constructor's defaults (the well-posed learning, linear+RBF dynamics,
-  1000 iterations whatever ``--max-iter`` says);
+- ``default``: the constructor's defaults (the well-posed learning, linear+RBF dynamics, its
+  own ``max_iter`` whatever ``--max-iter`` says: it stops at its optimum);
 - ``MAP lin+RBF`` and ``MAP linear``: the paper's MAP learning with linear+RBF and linear
   dynamics (hyperparameters in the reference's box [1e-6, 1e6]);
 - ``bal lin+RBF``: TPAMI's balanced GPDM (``balance="auto"``) with linear+RBF dynamics and the
