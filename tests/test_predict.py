@@ -212,14 +212,14 @@ def test_one_step_density_is_the_eq_17_18_gaussian(velocity):
     assert model.trajectory_log_density(x1[None], x0) == pytest.approx(expected, rel=1e-10)
 
 
-def _new_sequence_objective(model, X_new, Y_new, mask=None):
+def _new_sequence_objective(model, X_new, Y_new, mask=None, likelihood="joint"):
     """``infer.new_sequence_nll`` for a model's learned state (asserting no jitter)."""
     p, spec, s = model.state_.predictor, model.state_.dynamics, model.state_.structure
     Yc = Y_new - model.mean_
     observed = None if mask is None else tuple(int(i) for i in np.flatnonzero(~mask))
     with jax.enable_x64(True):
         (value, jitter), _ = infer.new_sequence_value_and_grad(
-            X_new, p, spec, Yc if mask is None else Yc[~mask], observed, s.balance, "joint"
+            X_new, p, spec, Yc if mask is None else Yc[~mask], observed, s.balance, likelihood
         )
     assert float(jitter) == 0
     return float(value)
@@ -302,6 +302,45 @@ def test_infer_latents_of_a_training_sequence(loop_model):
     assert np.max(np.abs(gappy - X)) < 0.05 * spread
     # the default start (nearest training latents) is the learned latents themselves
     np.testing.assert_array_equal(infer.nearest_latents(m.Y_[0], None, m.Y_[0], X, m.w_), X)
+
+
+def test_gap_paths_follow_the_mean_dynamics(loop_model):
+    m = loop_model
+    X = m.X_[0]
+    mask = np.zeros(len(X), bool)
+    mask[:3] = mask[10:16] = mask[30:33] = True
+    with jax.enable_x64(True):
+        paths = infer.gap_paths(m.state_, X, mask)
+        only_start = infer.gap_paths(m.state_, X, np.arange(len(X)) < 5)
+        gplvm = infer.gap_paths(_rebuilt(m, None, dynamics=None).state_, X, mask)
+    np.testing.assert_array_equal(paths[~mask], X[~mask])
+    np.testing.assert_array_equal(paths[:3], X[:3])  # no frame before it: kept
+    np.testing.assert_allclose(paths[10:16], m.simulate(X[9], 6), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(paths[30:33], m.simulate(X[29], 3), rtol=1e-10, atol=1e-12)
+    assert only_start is None and gplvm is None
+
+
+def test_infer_latents_keeps_the_better_of_its_two_starts(loop_model):
+    m = loop_model
+    Y_new = loop_sequence(40, 8, seed=5, phase=0.7)
+    mask = np.zeros(len(Y_new), bool)
+    mask[6:24] = True  # most of a cycle (20 frames)
+    with jax.enable_x64(True):
+        starts = infer.new_sequence_starts(m.state_, Y_new - m.mean_, mask, 500)
+        (single,) = infer.new_sequence_starts(m.state_, Y_new - m.mean_, None, 500)
+    spline, path = starts
+    np.testing.assert_array_equal(spline[~mask], path[~mask])
+    assert np.max(np.abs(spline[mask] - path[mask])) > 0.1
+    assert single.shape == spline.shape
+
+    def value(X):
+        return _new_sequence_objective(m, X, Y_new, mask, "mean")
+
+    each = [value(m.infer_latents(Y_new, missing=mask, init=X0)) for X0 in starts]
+    chosen = value(m.infer_latents(Y_new, missing=mask))
+    assert chosen == pytest.approx(min(each), rel=1e-12, abs=1e-9)
+    # across most of a cycle the spline cuts through the loop: the path's optimum is far better
+    assert each[1] < each[0] - 100
 
 
 def test_infer_latents_lowers_the_joint_objective(loop_model):

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .init import interpolate_in_time
+from .init import gaps, interpolate_in_time
 from .kernels import map_cross, map_gram
 from .objective import Structure, latent_prior, scale_jacobian
 from .optimize import minimize_points
@@ -141,6 +141,25 @@ def nearest_latents(
     return X_train[np.argmin(dist, axis=1)]
 
 
+def gap_paths(state: FittedState, X: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+    """``X (T, d)`` with each gap's points the dynamics' mean path from the points before it.
+
+    Gaps (the runs of ``mask`` True) are taken in time order; each one that has ``order``
+    frames before it is filled by mean-prediction (`gpdm.predict.simulate`, §3.1) from those
+    frames' points (observed ones, or an earlier gap's path). A gap at the very start keeps
+    its rows of ``X``. None when the model has no dynamics or no gap can be filled so.
+    """
+    if state.structure.kernel is None:
+        return None
+    out, order, filled = np.array(X, dtype=np.float64), state.order, False
+    for a, b in gaps(mask):
+        if a >= order:
+            start = jnp.asarray(out[a - order : a])
+            out[a:b] = np.asarray(simulate_jit(state.predictor, state.dynamics, start, b - a))
+            filled = True
+    return out if filled else None
+
+
 def optimize_trajectory(
     state: FittedState, history: np.ndarray, X0: np.ndarray, max_iter: int
 ) -> np.ndarray:
@@ -156,6 +175,35 @@ def optimize_trajectory(
     ).X
 
 
+def new_sequence_starts(
+    state: FittedState, Yc: np.ndarray, mask: np.ndarray | None, max_iter: int
+) -> list[np.ndarray]:
+    """Starts ``(T, d)`` for the latent points of a new sequence of centred poses ``Yc (T, D)``.
+
+    Each observed frame starts at the latent point of the nearest training pose
+    (`nearest_latents`), refined by least squares on the map's mean (`pose_misfit`). Missing
+    frames (``mask`` True) have two starts: a cubic spline in time through those points, and
+    the dynamics' mean path through each gap from the points before it (`gap_paths`; left
+    out when there is none). Across a gap in a cycle the spline cuts through the inside of the
+    loop and can end in a worse optimum than the path along it.
+    """
+    p = state.predictor
+    Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
+    seen = state.structure.observed_index()
+    Y_train, X_train = np.concatenate(state.Y)[seen], np.concatenate(state.X)[seen]
+    X_seen = nearest_latents(Yc, mask, Y_train, X_train, state.w)
+    X_seen = minimize_points(
+        lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
+    ).X
+    if mask is None:
+        return [X_seen]
+    X0 = np.zeros((len(Yc), state.latent_dim))
+    X0[~mask] = X_seen
+    X0 = interpolate_in_time(X0, mask)
+    paths = gap_paths(state, X0, mask)
+    return [X0] if paths is None else [X0, paths]
+
+
 def infer_latents(
     state: FittedState,
     Yc: np.ndarray,
@@ -166,33 +214,23 @@ def infer_latents(
 ) -> np.ndarray:
     """Latent points ``(T, d)`` of a new sequence of centred poses ``Yc (T, D)``.
 
-    Minimises `new_sequence_nll` with the model held. With ``X0=None`` each observed frame
-    starts at the latent point of the nearest training pose (`nearest_latents`), refined by
-    least squares on the map's mean (`pose_misfit`); missing frames (``mask`` True) start on a
-    cubic spline in time through those points.
+    Minimises `new_sequence_nll` with the model held, from ``X0`` or, with ``X0=None``, from
+    each of `new_sequence_starts`; of several optima the one with the lowest objective.
     """
     p, s = state.predictor, state.dynamics
     observed = None if mask is None else tuple(int(i) for i in np.flatnonzero(~mask))
     Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
-    if X0 is None:
-        seen = state.structure.observed_index()
-        Y_train, X_train = np.concatenate(state.Y)[seen], np.concatenate(state.X)[seen]
-        X_seen = nearest_latents(Yc, mask, Y_train, X_train, state.w)
-        X_seen = minimize_points(
-            lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
-        ).X
-        X0 = np.zeros((len(Yc), state.latent_dim))
-        if mask is None:
-            X0[:] = X_seen
-        else:
-            X0[~mask] = X_seen
-            X0 = interpolate_in_time(X0, mask)
+    starts = new_sequence_starts(state, Yc, mask, max_iter) if X0 is None else [X0]
     balance = state.structure.balance
-    return minimize_points(
-        lambda X: new_sequence_value_and_grad(X, p, s, Y_obs, observed, balance, likelihood),
-        X0,
-        max_iter=max_iter,
-    ).X
+    optima = [
+        minimize_points(
+            lambda X: new_sequence_value_and_grad(X, p, s, Y_obs, observed, balance, likelihood),
+            X,
+            max_iter=max_iter,
+        )
+        for X in starts
+    ]
+    return min(optima, key=lambda o: o.value).X
 
 
 def forecast(

@@ -549,7 +549,10 @@ class GPDM:
 
         Initialisation (``init="nearest"``): each observed frame starts at the latent point of
         the nearest training pose in the ``W``-scaled distance, refined by least squares on
-        the map's mean; missing frames start on a cubic spline in time through those points.
+        the map's mean. Missing frames have two starts, a cubic spline in time through those
+        points and the dynamics' mean path through each gap from the frames before it; both
+        are optimised and the optimum with the lower objective is kept (on TPAMI's Table 2
+        the path start lowered the default's fill error from 42.87 to 39.16; docs/missing.md).
 
         Args:
             Y_new: poses ``(T, D)`` in data units (NaN only in frames marked in
