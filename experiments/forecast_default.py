@@ -16,6 +16,7 @@ Writes ``docs/results/forecast_default.json``.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 import warnings
 
@@ -30,8 +31,19 @@ from gpdm.settings import DEFAULT_LEARNING, LEARNINGS
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--learnings", default=",".join(LEARNINGS))
+    parser.add_argument(
+        "--learnings",
+        default=",".join(LEARNINGS),
+        help="refit only these; the others' numbers are kept from docs/results/"
+        "forecast_default.json",
+    )
     args = parser.parse_args(argv)
+    chosen = args.learnings.split(",")
+    unknown = sorted(set(chosen) - set(LEARNINGS))
+    if unknown:
+        parser.error(f"--learnings: unknown {unknown}; expected some of {', '.join(LEARNINGS)}")
+    saved = common.OUT / "forecast_default.json"
+    kept = json.loads(saved.read_text())["learnings"] if saved.exists() else {}
     begin = time.perf_counter()
     _, _, Y = common.load_trial("07_01")
     starts = forecast_starts(len(Y), N_TRAIN, AHEAD, WINDOW)
@@ -39,11 +51,11 @@ def main(argv=None) -> None:
         "default": DEFAULT_LEARNING,
         "repeat": rms(frame_errors(Y[starts], Y[np.add(starts, AHEAD)])),
         "lookup": lookup(Y[:N_TRAIN], Y, starts),
-        "learnings": {},
+        "learnings": {k: v for k, v in kept.items() if k not in chosen},
     }
     print("| learning | mean-prediction | fit s | iterations | converged |")
     print("|---|---|---|---|---|")
-    for learning in args.learnings.split(","):
+    for learning in chosen:
         start = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", gpdm.JitterWarning)

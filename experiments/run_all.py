@@ -805,13 +805,20 @@ def tpami_prose(t: dict) -> list[str]:
     learnings, base = t["learnings"], t["baselines"]
     knn, spline = base["KNN-15"]["average"], base["spline"]["average"]
     beat = [n for n, r in learnings.items() if r["fill"]["average"] < knn]
+    target = 0.9 * knn
+    beat10 = [n for n, r in learnings.items() if r["fill"]["average"] <= target]
     best = min(learnings, key=lambda n: learnings[n]["fill"]["average"])
     times = ", ".join(f"{n} {r['seconds']:.0f} s" for n, r in learnings.items())
+
+    def agreed(chosen, verb):  # "a and b beat"; "every learning beats", "no learning beats"
+        who = which(chosen, learnings, "learning")
+        return f"{who} {verb}" if 1 < len(chosen) < len(learnings) else f"{who} {verb}s"
+
     text = (
         f"**Where we stand.** The best fill is {best}'s "
         f"({learnings[best]['fill']['average']:.2f} against KNN-15's {knn:.2f} and the "
-        f"spline's {spline:.2f}); {which(beat, learnings, 'learning')} beats the lookup of "
-        f"KNN-15 on average. Fit times: {times}."
+        f"spline's {spline:.2f}); {agreed(beat, 'beat')} the lookup of KNN-15 on average, and "
+        f"{agreed(beat10, 'fill')} 10% below it ({target:.2f}). Fit times: {times}."
     )
     return [text, ""]
 

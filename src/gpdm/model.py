@@ -552,7 +552,7 @@ class GPDM:
         the map's mean. Missing frames have two starts, a cubic spline in time through those
         points and the dynamics' mean path through each gap from the frames before it; both
         are optimised and the optimum with the lower objective is kept (on TPAMI's Table 2
-        the path start lowered the default's fill error from 42.87 to 39.16; docs/missing.md).
+        the path start lowered the default's fill error from 42.87 to 39.16; docs/predict.md).
 
         Args:
             Y_new: poses ``(T, D)`` in data units (NaN only in frames marked in
