@@ -818,7 +818,7 @@ def tpami_prose(t: dict) -> list[str]:
         f"**Where we stand.** The best fill is {best}'s "
         f"({learnings[best]['fill']['average']:.2f} against KNN-15's {knn:.2f} and the "
         f"spline's {spline:.2f}); {agreed(beat, 'beat')} the lookup of KNN-15 on average, and "
-        f"{agreed(beat10, 'fill')} 10% below it ({target:.2f}). Fit times: {times}."
+        f"{agreed(beat10, 'fill')} a tenth below it ({target:.2f}). Fit times: {times}."
     )
     return [text, ""]
 
