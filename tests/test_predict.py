@@ -254,6 +254,47 @@ def test_new_sequence_objective_is_the_joint_objective(order, balance):
     )
 
 
+@pytest.mark.parametrize("velocity", [False, True])
+def test_conditioned_predictor_is_the_gp_given_the_new_frames(velocity):
+    """A new sequence joined to the training data: the map's mean over both sequences'
+    observed frames and the dynamics' mean over both sequences' pairs, by dense solves."""
+    rng = np.random.default_rng(11 + velocity)
+    missing = np.zeros(14, bool)
+    missing[[4, 5]] = True
+    model, kernel = _random_model(rng, "linear+rbf", 2, velocity, missing=missing)
+    X_new = np.cumsum(0.4 * rng.standard_normal((9, 2)), axis=0)
+    Y_new = rng.standard_normal((9, 4))
+    mask = np.zeros(9, bool)
+    mask[[1, 6, 7]] = True
+    with jax.enable_x64(True):
+        q = model.state_.conditioned_predictor(X_new, Y_new, mask)
+        points = rng.standard_normal((6, 2))
+        mean = np.asarray(predict.reconstruct_jit(q, jnp.asarray(points))[0])
+        windows = rng.standard_normal((5, 2, 2))
+        step = np.asarray(predict.next_point(q, model.state_.dynamics, jnp.asarray(windows))[0])
+    b = model.beta_
+    X_obs = np.concatenate([model.X_[0][~missing], X_new[~mask]])
+    Y_obs = np.concatenate([model.Y_[0][~missing], Y_new[~mask]])
+    K = b[0] * np.exp(-0.5 * b[1] * np.sum((X_obs[:, None] - X_obs[None]) ** 2, -1))
+    k = b[0] * np.exp(-0.5 * b[1] * np.sum((points[:, None] - X_obs[None]) ** 2, -1))
+    expected = k @ np.linalg.solve(K + np.eye(len(X_obs)) / b[2], Y_obs) + model.mean_
+    np.testing.assert_allclose(mean, expected, rtol=1e-9, atol=1e-11)
+    # the dynamics pairs of both sequences, none across their boundary
+    a, d, dt = model.alpha_, model.latent_dim, model.dt
+    Z, out = [], []
+    for S in (model.X_[0], X_new):
+        for t in range(1, len(S) - 1):
+            Z.append(np.concatenate([S[t], S[t - 1]]))
+            out.append((S[t + 1] - S[t]) / dt if velocity else S[t + 1])
+    KX = np.array([[k_dyn(kernel.name, False, zi, zj, a, d) for zj in Z] for zi in Z])
+    KX = KX + np.eye(len(Z)) / a[-1]
+    for win, got in zip(windows, step):
+        z = np.concatenate(win[::-1])
+        kz = np.array([k_dyn(kernel.name, False, z, zj, a, d) for zj in Z])
+        mu = np.array(out).T @ np.linalg.solve(KX, kz)
+        np.testing.assert_allclose(got, win[-1] + dt * mu if velocity else mu, rtol=1e-9)
+
+
 # ----------------------------------------------------------------- fitted synthetic model
 
 
@@ -398,6 +439,50 @@ def test_mean_likelihood_keeps_unfamiliar_poses_where_the_map_explains_them(loop
         else:
             assert err["mean"] < 0.8 * err["joint"]
             assert var["mean"] < 0.5 * var["joint"]
+
+
+def test_fill_and_forecast_of_a_new_sequence_are_those_of_one_more_training_sequence(
+    loop_model,
+):
+    """With its latents inferred, a new sequence is filled and forecast as if it had been a
+    training sequence with those latents: the GPs given the training and its observed frames."""
+    m = loop_model
+    Y_new = loop_sequence(40, 8, seed=5, phase=0.7)
+    mask = np.zeros(len(Y_new), bool)
+    mask[12:22] = True
+    X_new = m.infer_latents(Y_new, missing=mask)
+    joined = gpdm.GPDM.from_state(
+        [m.Y_[0] + m.mean_, Y_new],
+        [m.X_[0], X_new],
+        m.alpha_,
+        m.beta_,
+        m.w_,
+        mean=m.mean_,
+        missing=[np.zeros(len(m.X_[0]), bool), mask],
+        learning="map",
+    )
+    filled = m.fill_missing(Y_new, mask)
+    np.testing.assert_allclose(filled, joined.fill_missing(Y_new, mask), rtol=1e-9, atol=1e-10)
+    alone = m.reconstruct(X_new[mask])[0]  # the training data's map only
+    error = {
+        "joined": np.sqrt(np.mean((filled[mask] - Y_new[mask]) ** 2)),
+        "alone": np.sqrt(np.mean((alone - Y_new[mask]) ** 2)),
+    }
+    assert error["joined"] < error["alone"]
+
+    window = Y_new[:12]
+    history = m.infer_latents(window)
+    joined = gpdm.GPDM.from_state(
+        [m.Y_[0] + m.mean_, window],
+        [m.X_[0], history],
+        m.alpha_,
+        m.beta_,
+        m.w_,
+        mean=m.mean_,
+        learning="map",
+    )
+    expected = joined.reconstruct(joined.simulate(history[-1], 6))[0]
+    np.testing.assert_allclose(m.forecast(window, 6), expected, rtol=1e-9, atol=1e-10)
 
 
 def test_forecast_beats_repeating_the_last_pose(loop_model):

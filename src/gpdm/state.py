@@ -191,6 +191,28 @@ class FittedState:
         values = (self.Y, self.X, self.alpha, self.beta, self.w, self.structure, self.inducing)
         return evaluate(*values)[0]
 
+    def conditioned_predictor(
+        self, X_new: np.ndarray, Y_new: np.ndarray, mask: np.ndarray | None
+    ) -> Predictor:
+        """The predictor with a new sequence joined to the training data, the values held.
+
+        The new sequence's latents ``X_new (T, d)`` and its centred poses ``Y_new (T, D)``
+        (observed where ``mask (T,)`` is False; None: all) enter the map GP, and its latent
+        pairs the dynamics GP, as one more training sequence would: predictions from it are
+        the GPs' conditionals given the training data and the new frames (§2, "Multiple
+        sequences"), as for a training sequence's own missing frames.
+        """
+        seen = np.ones(len(X_new), bool) if mask is None else ~np.asarray(mask)
+        s = self.structure
+        observed = np.concatenate([s.observed_index(), s.n_frames + np.flatnonzero(seen)])
+        s = dataclasses.replace(
+            s, lengths=(*s.lengths, len(X_new)), observed=tuple(int(i) for i in observed)
+        )
+        X = np.concatenate([*self.X, X_new])
+        Y_obs = np.concatenate([*self.Y, Y_new])[observed]
+        values = (self.alpha, self.beta, self.w, self.mean)
+        return build_predictor(X, Y_obs, *values, s, self.inducing)
+
     def training_latents(self, Y: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
         """The latents of the training sequence equal to centred ``Y (T, D)`` on its observed
         frames, with the same ``mask``; None when there is none."""
