@@ -102,9 +102,9 @@ def test_two_stage_learning_holds_the_first_stages_hyperparameters():
     mask = _gap(40, 12, 18)  # longer than TWO_STAGE_GAP: two stages by default
     model = gpdm.GPDM().fit(Y, missing=mask, max_iter=60)
     first = gpdm.GPDM(two_stage_gaps=False).fit(Y[::2], missing=mask[::2], max_iter=60)
-    np.testing.assert_array_equal(model.alpha_, first.alpha_)
-    np.testing.assert_array_equal(model.beta_, first.beta_)
-    np.testing.assert_array_equal(model.w_, first.w_)
+    for held, learned in [(model.alpha_, first.alpha_), (model.beta_, first.beta_)]:
+        np.testing.assert_array_equal(held, learned)
+    np.testing.assert_allclose(model.w_, first.w_, rtol=1e-14)  # through the units: rounding
     one = gpdm.GPDM(two_stage_gaps=False).fit(Y, missing=mask, max_iter=60)
     assert not np.array_equal(one.alpha_, model.alpha_)
 

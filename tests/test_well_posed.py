@@ -63,6 +63,32 @@ def test_unit_scale_maps_latents_and_inducing_inputs_alike():
     assert none is None
 
 
+def test_unit_scale_is_measured_on_the_observed_frames():
+    """With missing frames the scale and centre come from the observed frames' points alone;
+    the free points of a gap cannot take the spread while the observed ones shrink."""
+    rng = np.random.default_rng(4)
+    X = rng.standard_normal((30, 2))
+    seen = np.flatnonzero(np.arange(30) % 3 != 0)
+    X[::3] *= 50.0  # the unseen points far out
+    (X1,) = unit_scale(jnp.asarray(X), seen=seen)
+    Xs = np.asarray(X1)[seen]
+    np.testing.assert_allclose(Xs.mean(axis=0), X[seen].mean(axis=0), atol=1e-12)
+    assert np.sqrt(np.mean((Xs - Xs.mean(axis=0)) ** 2)) == pytest.approx(1.0, rel=1e-12)
+    (every,) = unit_scale(jnp.asarray(X), seen=np.arange(30))
+    np.testing.assert_allclose(every, unit_scale(jnp.asarray(X))[0], rtol=1e-14)
+    # a fit with a long gap: its observed frames' points hold the unit spread, and their
+    # steps stay comparable to those through the gap
+    Y = loop_sequence(48, 8)
+    mask = np.zeros(48, bool)
+    mask[14:34] = True
+    fitted = gpdm.GPDM(latent_dim=2).fit(Y, missing=mask)
+    X_seen = fitted.X_[0][~mask]
+    assert np.sqrt(np.mean((X_seen - X_seen.mean(axis=0)) ** 2)) == pytest.approx(1.0, rel=1e-9)
+    steps = np.linalg.norm(np.diff(fitted.X_[0], axis=0), axis=1)
+    both_seen = ~mask[1:] & ~mask[:-1]
+    assert np.median(steps[both_seen]) > 0.3 * np.median(steps[mask[1:] & mask[:-1]])
+
+
 def test_prior_closed_form():
     alpha, beta = jnp.array([0.5, 2.0, 0.1, 300.0]), jnp.array([1.0, 4.0, 150.0])
     sd = alpha_sd(DynamicsKernel("linear+rbf"))

@@ -276,7 +276,7 @@ def fit_map(
         if alternate:
             X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts, basis_j, rows)
             if s.priors is not None:
-                X = unit_scale(X)[0]
+                X = unit_scale(X, seen=X_obs_index)[0]
             consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
         budget = max_iter - len(history)
         if alternate:
@@ -291,7 +291,7 @@ def fit_map(
             break
     X, alpha, beta, w, inducing = p.unpack(theta, *consts, basis_j, rows)
     if s.priors is not None:  # the well-posed objective saw the latents at unit scale
-        X, *scaled = unit_scale(X, *(inducing or ()))
+        X, *scaled = unit_scale(X, *(inducing or ()), seen=s.observed_index())
         inducing = None if inducing is None else tuple(scaled)
     X, alpha, beta, w = (np.asarray(a, dtype=np.float64) for a in (X, alpha, beta, w))
     if inducing is not None:

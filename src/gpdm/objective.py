@@ -257,7 +257,8 @@ def neg_log_posterior_parts(
     if s.priors is None:
         L_hyper = hyper_prior(alpha, beta)
     else:  # the well-posed learning: unit-scale latents (and inducing inputs), proper priors
-        X, U_Y, U_X = unit_scale(X, U_Y, U_X)
+        seen = None if s.observed is None else s.observed_index()
+        X, U_Y, U_X = unit_scale(X, U_Y, U_X, seen=seen)
         L_hyper = prior_nll(alpha, beta, s.priors)
     X_obs = X[s.observed_index()] if s.observed is not None else X
     L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y, s.sparse_method)

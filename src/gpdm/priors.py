@@ -59,13 +59,18 @@ class Priors:
     alpha_sd: tuple[float, ...] = ()
 
 
-def unit_scale(X: jnp.ndarray, *others: jnp.ndarray | None) -> tuple[jnp.ndarray | None, ...]:
-    """``X̃ = m + c (X - m)``: latent points ``X (N, d)`` scaled about their mean ``m`` to a
-    unit root-mean-square coordinate, ``c = sqrt(N d / ‖X - m‖²_F)``; then each of
-    ``others`` (inducing inputs ``(M, k·d)`` in the space of ``k`` stacked latent points, or
-    None) scaled by the same map."""
-    m = jnp.mean(X, axis=0)
-    c = jnp.sqrt(X.size / jnp.sum((X - m) ** 2))
+def unit_scale(
+    X: jnp.ndarray, *others: jnp.ndarray | None, seen: np.ndarray | None = None
+) -> tuple[jnp.ndarray | None, ...]:
+    """``X̃ = m + c (X - m)``: latent points ``X (N, d)`` scaled about the mean ``m`` of the
+    points ``X[seen]`` of the observed frames (None: all) to a unit root-mean-square
+    coordinate of those, ``c = sqrt(N_obs d / ‖X[seen] - m‖²_F)``; then each of ``others``
+    (inducing inputs ``(M, k·d)`` in the space of ``k`` stacked latent points, or None)
+    scaled by the same map. Measured on the observed frames alone, so that the free points
+    of missing frames cannot take the spread while the observed ones shrink."""
+    X_seen = X if seen is None else X[seen]
+    m = jnp.mean(X_seen, axis=0)
+    c = jnp.sqrt(X_seen.size / jnp.sum((X_seen - m) ** 2))
     out = [m + c * (X - m)]
     for u in others:
         if u is None:
