@@ -65,15 +65,14 @@ def forecasts(model, Y, starts, window, infer_iter, likelihood):
     """Predicted poses ``AHEAD`` frames after each start, ``(mean-prediction, optimised)``, and
     the RMS over the starts of the window's reconstruction error (per-frame norm)."""
     mean, opt, fit = [], [], []
+    given = dict(likelihood=likelihood, max_iter=infer_iter)
     for t in starts:
         observed = Y[max(0, t - window + 1) : t + 1]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", gpdm.JitterWarning)
-            history = model.infer_latents(observed, likelihood=likelihood, max_iter=infer_iter)
-            X_mean = model.simulate(history, AHEAD)
-            X_opt = model.optimize_trajectory(X_mean, x_start=history)
-        mean.append(model.reconstruct(X_mean[-1:])[0][0])
-        opt.append(model.reconstruct(X_opt[-1:])[0][0])
+            history = model.infer_latents(observed, **given)
+            mean.append(model.forecast(observed, AHEAD, **given)[-1])
+            opt.append(model.forecast(observed, AHEAD, optimize=True, **given)[-1])
         fit.append(common.rms(common.frame_errors(model.reconstruct(history)[0], observed)))
     return np.array(mean), np.array(opt), common.rms(fit)
 

@@ -481,11 +481,14 @@ def forecast_section(f: dict) -> list[str]:
         "(`infer_latents`: the window is a new sequence, its poses scored with "
         f"`likelihood={f['likelihood']!r}`), so only frames up to t are used. Then {ahead} "
         "steps are mean-predicted (`simulate`), or mean-predicted and optimised with the "
-        "window's latents as fixed history (`optimize_trajectory`); that is "
-        f"`model.forecast(window, {ahead}, optimize=...)`. Error: the Euclidean norm over all "
-        "channels of the predicted pose, RMS over the test frames. For each kernel the setting "
-        "(MAP; balanced; TPAMI's fixed α, lin+RBF only) was chosen on a validation split inside "
-        "the training frames: " + ", ".join(f"{k}: {v}" for k, v in f["chosen"].items()) + ".",
+        "window's latents as fixed history (`optimize_trajectory`), and mapped to a pose by the "
+        "map's mean given the training poses and the window's (`FittedState.predictor_given`); "
+        f"that is `model.forecast(window, {ahead}, optimize=...)`. Error: the Euclidean norm "
+        "over all channels of the predicted pose, RMS over the test frames. For each kernel the "
+        "setting (MAP; balanced; TPAMI's fixed α, lin+RBF only) was chosen on a validation "
+        "split inside the training frames: "
+        + ", ".join(f"{k}: {v}" for k, v in f["chosen"].items())
+        + ".",
         "",
         forecast_table(f),
         "",

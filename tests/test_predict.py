@@ -254,24 +254,21 @@ def test_new_sequence_objective_is_the_joint_objective(order, balance):
     )
 
 
-@pytest.mark.parametrize("velocity", [False, True])
-def test_conditioned_predictor_is_the_gp_given_the_new_frames(velocity):
-    """A new sequence joined to the training data: the map's mean over both sequences'
-    observed frames and the dynamics' mean over both sequences' pairs, by dense solves."""
-    rng = np.random.default_rng(11 + velocity)
+def test_predictor_given_new_poses_is_the_map_gp_over_both():
+    """A new sequence's observed poses join the map's training poses (a dense solve over
+    both); the dynamics GP stays the training data's."""
+    rng = np.random.default_rng(11)
     missing = np.zeros(14, bool)
     missing[[4, 5]] = True
-    model, kernel = _random_model(rng, "linear+rbf", 2, velocity, missing=missing)
+    model, _ = _random_model(rng, "linear+rbf", 2, True, missing=missing)
     X_new = np.cumsum(0.4 * rng.standard_normal((9, 2)), axis=0)
     Y_new = rng.standard_normal((9, 4))
     mask = np.zeros(9, bool)
     mask[[1, 6, 7]] = True
+    points = rng.standard_normal((6, 2))
     with jax.enable_x64(True):
-        q = model.state_.conditioned_predictor(X_new, Y_new, mask)
-        points = rng.standard_normal((6, 2))
+        q = model.state_.predictor_given(X_new, Y_new, mask)
         mean = np.asarray(predict.reconstruct_jit(q, jnp.asarray(points))[0])
-        windows = rng.standard_normal((5, 2, 2))
-        step = np.asarray(predict.next_point(q, model.state_.dynamics, jnp.asarray(windows))[0])
     b = model.beta_
     X_obs = np.concatenate([model.X_[0][~missing], X_new[~mask]])
     Y_obs = np.concatenate([model.Y_[0][~missing], Y_new[~mask]])
@@ -279,20 +276,7 @@ def test_conditioned_predictor_is_the_gp_given_the_new_frames(velocity):
     k = b[0] * np.exp(-0.5 * b[1] * np.sum((points[:, None] - X_obs[None]) ** 2, -1))
     expected = k @ np.linalg.solve(K + np.eye(len(X_obs)) / b[2], Y_obs) + model.mean_
     np.testing.assert_allclose(mean, expected, rtol=1e-9, atol=1e-11)
-    # the dynamics pairs of both sequences, none across their boundary
-    a, d, dt = model.alpha_, model.latent_dim, model.dt
-    Z, out = [], []
-    for S in (model.X_[0], X_new):
-        for t in range(1, len(S) - 1):
-            Z.append(np.concatenate([S[t], S[t - 1]]))
-            out.append((S[t + 1] - S[t]) / dt if velocity else S[t + 1])
-    KX = np.array([[k_dyn(kernel.name, False, zi, zj, a, d) for zj in Z] for zi in Z])
-    KX = KX + np.eye(len(Z)) / a[-1]
-    for win, got in zip(windows, step):
-        z = np.concatenate(win[::-1])
-        kz = np.array([k_dyn(kernel.name, False, z, zj, a, d) for zj in Z])
-        mu = np.array(out).T @ np.linalg.solve(KX, kz)
-        np.testing.assert_allclose(got, win[-1] + dt * mu if velocity else mu, rtol=1e-9)
+    assert q.dynamics is model.state_.predictor.dynamics
 
 
 # ----------------------------------------------------------------- fitted synthetic model
@@ -441,11 +425,11 @@ def test_mean_likelihood_keeps_unfamiliar_poses_where_the_map_explains_them(loop
             assert var["mean"] < 0.5 * var["joint"]
 
 
-def test_fill_and_forecast_of_a_new_sequence_are_those_of_one_more_training_sequence(
+def test_fill_and_forecast_of_a_new_sequence_map_given_its_observed_poses(
     loop_model,
 ):
-    """With its latents inferred, a new sequence is filled and forecast as if it had been a
-    training sequence with those latents: the GPs given the training and its observed frames."""
+    """With its latents inferred, a new sequence's poses are those of the map given the
+    training poses and its observed ones, as if it had been a training sequence."""
     m = loop_model
     Y_new = loop_sequence(40, 8, seed=5, phase=0.7)
     mask = np.zeros(len(Y_new), bool)
@@ -470,6 +454,7 @@ def test_fill_and_forecast_of_a_new_sequence_are_those_of_one_more_training_sequ
     }
     assert error["joined"] < error["alone"]
 
+    # a forecast: the training dynamics' mean-prediction, mapped given the window's poses too
     window = Y_new[:12]
     history = m.infer_latents(window)
     joined = gpdm.GPDM.from_state(
@@ -481,7 +466,7 @@ def test_fill_and_forecast_of_a_new_sequence_are_those_of_one_more_training_sequ
         mean=m.mean_,
         learning="map",
     )
-    expected = joined.reconstruct(joined.simulate(history[-1], 6))[0]
+    expected = joined.reconstruct(m.simulate(history[-1], 6))[0]
     np.testing.assert_allclose(m.forecast(window, 6), expected, rtol=1e-9, atol=1e-10)
 
 

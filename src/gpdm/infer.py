@@ -244,18 +244,16 @@ def forecast(
 ) -> np.ndarray:
     """Poses ``(horizon, D)`` in data units after the centred observed poses ``Yc (T, D)``.
 
-    Infers the observed frames' latents (`infer_latents`) and joins them to the training
-    data (`FittedState.conditioned_predictor`); mean-predicts ``horizon`` points from the last
-    ``order`` of them, optionally optimises that prediction with all inferred latents as the
-    fixed history (`optimize_trajectory`, whose density already holds the history's pairs),
-    and maps the points by the map's mean given the training and the observed poses.
+    Infers the observed frames' latents (`infer_latents`), mean-predicts ``horizon`` points
+    from the last ``order`` of them, optionally optimises that prediction with all inferred
+    latents as the fixed history (`optimize_trajectory`), and maps the points by the map's
+    mean given the training and the observed poses (`FittedState.predictor_given`).
     """
     history = infer_latents(state, Yc, mask, None, likelihood, max_iter)
-    joined = state.conditioned_predictor(history, Yc, mask)
-    X = np.asarray(simulate_jit(joined, state.dynamics, history[-state.order :], horizon))
+    X = np.asarray(simulate_jit(state.predictor, state.dynamics, history[-state.order :], horizon))
     if optimize:
         X = optimize_trajectory(state, history, X, max_iter)
-    return np.asarray(reconstruct_jit(joined, X)[0])
+    return np.asarray(reconstruct_jit(state.predictor_given(history, Yc, mask), X)[0])
 
 
 def fill_missing(
@@ -265,9 +263,9 @@ def fill_missing(
 
     A training sequence (the same observed values and mask) uses its learned latents, and the
     map's mean given the training data, its own observed frames among them. Any other sequence
-    first gets latents from `infer_latents` and is then joined to the training data
-    (`FittedState.conditioned_predictor`), so that its missing frames, too, are the map's mean
-    given every observed pose. Observed frames are returned as they are.
+    first gets latents from `infer_latents`, and its missing frames are the map's mean given
+    the training poses and its observed ones (`FittedState.predictor_given`). Observed frames
+    are returned as they are.
     """
     filled = np.array(Y, dtype=np.float64)
     if not mask.any():
@@ -276,6 +274,6 @@ def fill_missing(
     X, p = state.training_latents(Yc, mask), state.predictor
     if X is None:
         X = infer_latents(state, Yc, mask, None, likelihood, max_iter)
-        p = state.conditioned_predictor(X, Yc, mask)
+        p = state.predictor_given(X, Yc, mask)
     filled[mask] = np.asarray(reconstruct_jit(p, X[mask])[0])
     return filled

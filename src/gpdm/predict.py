@@ -146,20 +146,28 @@ def build_predictor(
     X = jnp.asarray(X)
     beta = jnp.asarray(beta)
     alpha = jnp.asarray(alpha)
-    X_obs = X[s.observed_index()]
     Z, X_out = (None, None) if s.kernel is None else dynamics_data(X, s)
-    if inducing is None:
-        map_gp = _cache(map_gram(X_obs, beta), X_obs, jnp.asarray(Y_obs), "the map K_Y")
-        dyn = None if Z is None else _cache(s.kernel.gram(Z, alpha), Z, X_out, "the dynamics K_X")
-    else:
-        U_Y, U_X = (None if u is None else jnp.asarray(u) for u in inducing)
-        K_uu, K_uf = map_cross(U_Y, U_Y, beta), map_cross(U_Y, X_obs, beta)
-        map_gp = _cache(K_uu, U_Y, jnp.asarray(Y_obs), "the map K_uu", K_uf, 1.0 / beta[2])
-        dyn = None
-        if Z is not None:
-            K_uu, K_uf = s.kernel.cross(U_X, U_X, alpha), s.kernel.cross(U_X, Z, alpha)
-            dyn = _cache(K_uu, U_X, X_out, "the dynamics K_uu", K_uf, 1.0 / alpha[-1])
+    U_Y, U_X = (None, None) if inducing is None else inducing
+    map_gp = map_cache(X[s.observed_index()], Y_obs, beta, U_Y)
+    dyn = None
+    if Z is not None and inducing is None:
+        dyn = _cache(s.kernel.gram(Z, alpha), Z, X_out, "the dynamics K_X")
+    elif Z is not None:
+        U_X = jnp.asarray(U_X)
+        K_uu, K_uf = s.kernel.cross(U_X, U_X, alpha), s.kernel.cross(U_X, Z, alpha)
+        dyn = _cache(K_uu, U_X, X_out, "the dynamics K_uu", K_uf, 1.0 / alpha[-1])
     return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, alpha)
+
+
+def map_cache(X_obs, Y_obs, beta, U_Y=None) -> GPCache:
+    """The map GP's `GPCache` through latent points ``X_obs (N_obs, d)`` with centred poses
+    ``Y_obs (N_obs, D)``: exact, or sparse with inducing inputs ``U_Y (M, d)``."""
+    X_obs, Y_obs, beta = jnp.asarray(X_obs), jnp.asarray(Y_obs), jnp.asarray(beta)
+    if U_Y is None:
+        return _cache(map_gram(X_obs, beta), X_obs, Y_obs, "the map K_Y")
+    U_Y = jnp.asarray(U_Y)
+    K_uu, K_uf = map_cross(U_Y, U_Y, beta), map_cross(U_Y, X_obs, beta)
+    return _cache(K_uu, U_Y, Y_obs, "the map K_uu", K_uf, 1.0 / beta[2])
 
 
 # ----------------------------------------------------------------- one-point predictions

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import InputError
 from .objective import Structure, evaluate, structure
-from .predict import Predictor, build_predictor
+from .predict import Predictor, build_predictor, map_cache
 from .priors import well_posed_priors
 from .runtime import compute
 from .settings import Settings
@@ -191,27 +191,23 @@ class FittedState:
         values = (self.Y, self.X, self.alpha, self.beta, self.w, self.structure, self.inducing)
         return evaluate(*values)[0]
 
-    def conditioned_predictor(
+    def predictor_given(
         self, X_new: np.ndarray, Y_new: np.ndarray, mask: np.ndarray | None
     ) -> Predictor:
-        """The predictor with a new sequence joined to the training data, the values held.
+        """The predictor whose map GP is also given a new sequence's observed poses.
 
-        The new sequence's latents ``X_new (T, d)`` and its centred poses ``Y_new (T, D)``
-        (observed where ``mask (T,)`` is False; None: all) enter the map GP, and its latent
-        pairs the dynamics GP, as one more training sequence would: predictions from it are
-        the GPs' conditionals given the training data and the new frames (§2, "Multiple
-        sequences"), as for a training sequence's own missing frames.
+        The centred poses ``Y_new (T, D)`` of the frames where ``mask (T,)`` is False (None:
+        all) join the training poses at their latents ``X_new (T, d)``, the values held, so
+        the map's mean is the GP's given the training poses and those (paper §2, "Multiple
+        sequences"), as it is for a training sequence's own missing frames. The dynamics stay
+        the training data's: the new latents are estimates, not data.
         """
         seen = np.ones(len(X_new), bool) if mask is None else ~np.asarray(mask)
-        s = self.structure
-        observed = np.concatenate([s.observed_index(), s.n_frames + np.flatnonzero(seen)])
-        s = dataclasses.replace(
-            s, lengths=(*s.lengths, len(X_new)), observed=tuple(int(i) for i in observed)
-        )
-        X = np.concatenate([*self.X, X_new])
-        Y_obs = np.concatenate([*self.Y, Y_new])[observed]
-        values = (self.alpha, self.beta, self.w, self.mean)
-        return build_predictor(X, Y_obs, *values, s, self.inducing)
+        index = self.structure.observed_index()
+        X_obs = np.concatenate([np.concatenate(self.X)[index], X_new[seen]])
+        Y_obs = np.concatenate([np.concatenate(self.Y)[index], Y_new[seen]])
+        U_Y = None if self.inducing is None else self.inducing[0]
+        return self.predictor._replace(map=map_cache(X_obs, Y_obs, self.beta, U_Y))
 
     def training_latents(self, Y: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
         """The latents of the training sequence equal to centred ``Y (T, D)`` on its observed
