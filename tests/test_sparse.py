@@ -256,6 +256,32 @@ def test_a_sparse_fit_learns_its_inducing_inputs_and_every_method_works(sparse_m
     assert np.all(np.isfinite(filled)) and np.array_equal(filled[~lost], Y[~lost])
 
 
+def test_a_new_sequence_is_filled_as_one_more_sparse_training_sequence(sparse_model, walk):
+    """The map of a sparse model is given a new sequence's observed poses through its
+    inducing inputs, as the sparse model with that sequence among its training data is."""
+    Y, _ = walk
+    m = sparse_model
+    new = Y[40:80] + 0.5  # another posture
+    lost = np.zeros(len(new), bool)
+    lost[12:22] = True
+    X_new = m.infer_latents(new, missing=lost)
+    settings = {k: m.get_params()[k] for k in ("inducing", "sparse_method", "learning")}
+    joined = gpdm.GPDM.from_state(
+        [Y, new],
+        [m.X_[0], X_new],
+        m.alpha_,
+        m.beta_,
+        m.w_,
+        mean=m.mean_,
+        missing=[np.zeros(len(Y), bool), lost],
+        inducing_inputs=m.inducing_,
+        **settings,
+    )
+    np.testing.assert_allclose(
+        m.fill_missing(new, lost), joined.fill_missing(new, lost), rtol=1e-8, atol=1e-9
+    )
+
+
 def test_a_sparse_model_round_trips_through_its_file(tmp_path, sparse_model):
     sparse_model.save(tmp_path / "s.gpdm")
     back = gpdm.GPDM.load(tmp_path / "s.gpdm")

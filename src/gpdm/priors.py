@@ -7,8 +7,9 @@ well-posed learning removes each direction:
 
 - **Latent scale.** The objective is evaluated at ``X̃ = m + c (X - m)``, the latents scaled
   about their mean ``m`` to a unit root-mean-square coordinate (`unit_scale`), so no scale is
-  left to shrink (about the origin alone, the points would shrink about a far-off mean). A
-  fit stores ``X̃``.
+  left to shrink (about the origin alone, the points would shrink about a far-off mean).
+  With missing frames ``m`` and the scale are the observed frames' latents' (the free points
+  of a gap must not take the spread). A fit stores ``X̃``.
 - **Noise floors.** ``-ln p(α4) = r4 α4`` and ``-ln p(β3) = r3 β3`` (exponential priors). Where
   the data pull a precision up without end, their pull is at most ``n/2`` per e-fold (``n``
   the number of values the term models); the rate meets it at ``1/floor²``. So the dynamics
