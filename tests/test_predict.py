@@ -268,14 +268,17 @@ def test_predictor_given_new_poses_is_the_map_gp_over_both():
     points = rng.standard_normal((6, 2))
     with jax.enable_x64(True):
         q = model.state_.predictor_given(X_new, Y_new, mask)
-        mean = np.asarray(predict.reconstruct_jit(q, jnp.asarray(points))[0])
+        mean, var = (np.asarray(a) for a in predict.reconstruct_jit(q, jnp.asarray(points)))
     b = model.beta_
     X_obs = np.concatenate([model.X_[0][~missing], X_new[~mask]])
     Y_obs = np.concatenate([model.Y_[0][~missing], Y_new[~mask]])
     K = b[0] * np.exp(-0.5 * b[1] * np.sum((X_obs[:, None] - X_obs[None]) ** 2, -1))
     k = b[0] * np.exp(-0.5 * b[1] * np.sum((points[:, None] - X_obs[None]) ** 2, -1))
-    expected = k @ np.linalg.solve(K + np.eye(len(X_obs)) / b[2], Y_obs) + model.mean_
+    K = K + np.eye(len(X_obs)) / b[2]
+    expected = k @ np.linalg.solve(K, Y_obs) + model.mean_
     np.testing.assert_allclose(mean, expected, rtol=1e-9, atol=1e-11)
+    explained = np.sum(k * np.linalg.solve(K, k.T).T, axis=1)
+    np.testing.assert_allclose(var, b[0] + 1 / b[2] - explained, rtol=1e-9)
     assert q.dynamics is model.state_.predictor.dynamics
 
 

@@ -200,7 +200,10 @@ class FittedState:
         all) join the training poses at their latents ``X_new (T, d)``, the values held, so
         the map's mean is the GP's given the training poses and those (paper §2, "Multiple
         sequences"), as it is for a training sequence's own missing frames. The dynamics stay
-        the training data's: the new latents are estimates, not data.
+        the training data's: the new latents are estimates, not data. The map's kernel matrix
+        over both is factorised anew (backward stable; ``O((N + n)³)`` for the exact model,
+        ``O((N + n) M²)`` for a sparse one): a partitioned update of the cached inverse costs
+        ``O(N² n)`` but lost four digits against it on a MAP model with β3 near the box.
         """
         seen = np.ones(len(X_new), bool) if mask is None else ~np.asarray(mask)
         index = self.structure.observed_index()
