@@ -28,6 +28,10 @@ import gpdm
 from gpdm.scores import forecast_error, forecast_starts, frame_errors, rms
 from gpdm.settings import DEFAULT_LEARNING, LEARNINGS
 
+#: what the default learning was asked to reach (issue 11): the best per-kernel setting of
+#: docs/results.md when it was asked, TPAMI's fixed α with linear+RBF at 500 iterations
+ASKED = 25.78
+
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -51,6 +55,7 @@ def main(argv=None) -> None:
         "default": DEFAULT_LEARNING,
         "repeat": rms(frame_errors(Y[starts], Y[np.add(starts, AHEAD)])),
         "lookup": lookup(Y[:N_TRAIN], Y, starts),
+        "asked": ASKED,
         "learnings": {k: v for k, v in kept.items() if k not in chosen},
     }
     print("| learning | mean-prediction | fit s | iterations | converged |")

@@ -582,6 +582,7 @@ def joint_prose(f: dict, j: dict) -> str:
 def default_forecast_lines(d: dict, f: dict) -> list[str]:
     """§3.3 with every learning at the constructor's defaults (no per-kernel choice)."""
     best = chosen_test(f)["linear+rbf"][0]
+    default = d["learnings"][d["default"]]["forecast"]
     rows = [
         f"| {_label(name, d['default'])} | {r['forecast']:.2f} | {r['seconds']:.0f} | "
         f"{r['n_iter']} | {yes(r['converged'])} |"
@@ -600,7 +601,8 @@ def default_forecast_lines(d: dict, f: dict) -> list[str]:
         f"{d['lookup']:.2f} | | | |",
         "",
         f"The best setting of the per-kernel table above (linear+RBF, mean-prediction) has "
-        f"{best:.2f}.",
+        f"{best:.2f}; when the default learning was asked for, the best setting of that table "
+        f"had {d['asked']:.2f}, against the default's {default:.2f} here.",
         "",
     ]
 
