@@ -428,6 +428,21 @@ def test_mean_likelihood_keeps_unfamiliar_poses_where_the_map_explains_them(loop
             assert var["mean"] < 0.5 * var["joint"]
 
 
+def _joined(m, Y_new, X_new, mask):
+    """The learned state of ``m`` with ``Y_new`` (its ``mask``) at latents ``X_new`` as a
+    second training sequence (``from_state``, the values held)."""
+    return gpdm.GPDM.from_state(
+        [m.Y_[0] + m.mean_, Y_new],
+        [m.X_[0], X_new],
+        m.alpha_,
+        m.beta_,
+        m.w_,
+        mean=m.mean_,
+        missing=[np.zeros(len(m.X_[0]), bool), mask],
+        learning="map",
+    )
+
+
 def test_fill_and_forecast_of_a_new_sequence_map_given_its_observed_poses(
     loop_model,
 ):
@@ -438,16 +453,7 @@ def test_fill_and_forecast_of_a_new_sequence_map_given_its_observed_poses(
     mask = np.zeros(len(Y_new), bool)
     mask[12:22] = True
     X_new = m.infer_latents(Y_new, missing=mask)
-    joined = gpdm.GPDM.from_state(
-        [m.Y_[0] + m.mean_, Y_new],
-        [m.X_[0], X_new],
-        m.alpha_,
-        m.beta_,
-        m.w_,
-        mean=m.mean_,
-        missing=[np.zeros(len(m.X_[0]), bool), mask],
-        learning="map",
-    )
+    joined = _joined(m, Y_new, X_new, mask)
     filled = m.fill_missing(Y_new, mask)
     np.testing.assert_allclose(filled, joined.fill_missing(Y_new, mask), rtol=1e-9, atol=1e-10)
     alone = m.reconstruct(X_new[mask])[0]  # the training data's map only
@@ -460,15 +466,7 @@ def test_fill_and_forecast_of_a_new_sequence_map_given_its_observed_poses(
     # a forecast: the training dynamics' mean-prediction, mapped given the window's poses too
     window = Y_new[:12]
     history = m.infer_latents(window)
-    joined = gpdm.GPDM.from_state(
-        [m.Y_[0] + m.mean_, window],
-        [m.X_[0], history],
-        m.alpha_,
-        m.beta_,
-        m.w_,
-        mean=m.mean_,
-        learning="map",
-    )
+    joined = _joined(m, window, history, np.zeros(len(window), bool))
     expected = joined.reconstruct(m.simulate(history[-1], 6))[0]
     np.testing.assert_allclose(m.forecast(window, 6), expected, rtol=1e-9, atol=1e-10)
 

@@ -189,8 +189,7 @@ def new_sequence_starts(
     """
     p = state.predictor
     Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
-    seen = state.structure.observed_index()
-    Y_train, X_train = np.concatenate(state.Y)[seen], np.concatenate(state.X)[seen]
+    X_train, Y_train = state.observed_frames()
     X_seen = nearest_latents(Yc, mask, Y_train, X_train, state.w)
     X_seen = minimize_points(
         lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter

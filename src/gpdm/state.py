@@ -191,6 +191,12 @@ class FittedState:
         values = (self.Y, self.X, self.alpha, self.beta, self.w, self.structure, self.inducing)
         return evaluate(*values)[0]
 
+    def observed_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(X_obs (N_obs, d), Y_obs (N_obs, D))``: the latents and centred poses of the
+        training frames that enter the map, concatenated over the sequences."""
+        index = self.structure.observed_index()
+        return np.concatenate(self.X)[index], np.concatenate(self.Y)[index]
+
     def predictor_given(
         self, X_new: np.ndarray, Y_new: np.ndarray, mask: np.ndarray | None
     ) -> Predictor:
@@ -206,9 +212,9 @@ class FittedState:
         ``O(N² n)`` but lost four digits against it on a MAP model with β3 near the box.
         """
         seen = np.ones(len(X_new), bool) if mask is None else ~np.asarray(mask)
-        index = self.structure.observed_index()
-        X_obs = np.concatenate([np.concatenate(self.X)[index], X_new[seen]])
-        Y_obs = np.concatenate([np.concatenate(self.Y)[index], Y_new[seen]])
+        X_train, Y_train = self.observed_frames()
+        X_obs = np.concatenate([X_train, X_new[seen]])
+        Y_obs = np.concatenate([Y_train, Y_new[seen]])
         U_Y = None if self.inducing is None else self.inducing[0]
         return self.predictor._replace(map=map_cache(X_obs, Y_obs, self.beta, U_Y))
 
