@@ -6,7 +6,14 @@ The training set of TPAMI's Table 1 less 10_04 (not in the shared data): CMU 35_
 linear+RBF dynamics, whitened PCA start, hyperparameters from the reference defaults with β1
 held at 1 and w = 1. `gpdm.two_stage.estimate_hyperparameters` runs with TPAMI's settings
 (R = 50 samples, 10 outer iterations, J = K = 10, 10 burn-in trajectories of 100 leapfrog
-steps) unless told otherwise. TPAMI needed about 9 hours for its 289 frames.
+steps) unless told otherwise. TPAMI needed about 9
+hours for its 289 frames.
+
+``--stand-in`` adds a fourth walker in place of TPAMI's 10_04: CMU 07_01 frames 1-280 ×4
+(70 frames), so that the set has TPAMI's 289 frames; for timing only. ``--whole`` times the
+whole learning a user runs instead, ``GPDM(learning="two_stage").fit`` on the walkers (both
+stages, the data standardised, the constructor's defaults), and prints its time and Table 1's
+properties.
 
 Prints the time of every outer iteration (E- and M-step), the acceptance rates and step
 sizes, the final Θ and Table 1's kernel properties beside TPAMI's two-stage column:
@@ -14,7 +21,8 @@ SNR(β) = √(β1 β3), CLS(β) = β2^(-1/2), SNR(α) = √((α1 + α3) α4), CL
 load average of the machine is printed before and after (timings on a shared machine).
 BLAS runs on one thread.
 
-    python benchmarks/two_stage.py [--n-outer 10] [--n-samples 50] [--seed 0]
+    python benchmarks/two_stage.py [--n-outer 10] [--n-samples 50] [--seed 0] [--stand-in]
+                                   [--whole]
 """
 
 from __future__ import annotations
@@ -43,14 +51,18 @@ CMU = Path(
 #: (subject, trial, first frame, last frame), 1-based and inclusive, as TPAMI Table 1
 TRIALS = (("35", "35_02", 55, 338), ("12", "12_01", 22, 328), ("16", "16_15", 62, 342))
 
+#: the fourth walker standing in for TPAMI's 10_04 with ``--stand-in`` (219 + 70 = 289 frames)
+STAND_IN = ("07", "07_01", 1, 280)
+
 #: TPAMI Table 1, two-stage MAP column (four walkers)
 TPAMI_TWO_STAGE = {"SNR(α)": 18.0, "CLS(α)": 0.75, "SNR(β)": 45.0, "CLS(β)": 1.34}
 
 
-def load_walkers() -> list[np.ndarray]:
-    """The three training walks, ``wang50``-encoded, one ``(T_i, 50)`` array each."""
+def load_walkers(stand_in: bool = False) -> list[np.ndarray]:
+    """The training walks (three, or four with `STAND_IN`), ``wang50``-encoded, one
+    ``(T_i, 50)`` array each."""
     motions = []
-    for subject, trial, first, last in TRIALS:
+    for subject, trial, first, last in TRIALS + ((STAND_IN,) if stand_in else ()):
         motion = gpdm.mocap.load_amc(
             CMU / subject / f"{subject}.asf", CMU / subject / f"{trial}.amc"
         )
@@ -73,9 +85,33 @@ def main() -> None:
     parser.add_argument("--n-outer", type=int, default=10)
     parser.add_argument("--n-samples", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--stand-in", action="store_true", help="a fourth walker (289 frames)")
+    parser.add_argument("--whole", action="store_true", help="time GPDM(learning='two_stage')")
     args = parser.parse_args()
 
-    Ys = load_walkers()
+    Ys = load_walkers(args.stand_in)
+    if args.whole:
+        print(f"walkers: {tuple(len(y) for y in Ys)} frames; GPDM(learning='two_stage').fit")
+        print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+        start = time.perf_counter()
+        model = gpdm.GPDM(
+            latent_dim=3,
+            dynamics="linear+rbf",
+            learning="two_stage",
+            two_stage_samples=args.n_samples,
+            two_stage_iterations=args.n_outer,
+            seed=args.seed,
+        ).fit(Ys)
+        total = time.perf_counter() - start
+        print("load average after: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+        print(
+            f"both stages in {total:.1f} s (compilation included); the second stage: "
+            f"{model.n_iter_} iterations, {model.message_}"
+        )
+        for name, value in kernel_properties(model.alpha_, model.beta_).items():
+            print(f"{name:8} {value:8.2f} {TPAMI_TWO_STAGE[name]:8.2f}")
+        return
+
     Y = np.concatenate(Ys)
     Y = Y - Y.mean(axis=0)
     kernel = DynamicsKernel("linear+rbf")

@@ -4,9 +4,11 @@ The protocol of `experiments/forecast.py` (CMU 07_01 at 60 Hz, ``nips62``; learn
 0-129; from each test frame t = 130-149 forecast the pose 8 frames ahead from the 10 frames
 ending at t; RMS over the test frames of the per-frame Euclidean error), with
 ``GPDM(learning=L)`` and nothing else set: first-order linear+RBF dynamics, d = 3, the default
-``max_iter``. Beside it, from the same frames: repeating the current pose and the
-nearest-training-frame lookup (`selection.lookup`), and the best setting of the per-kernel
-table in ``docs/results.md`` (TPAMI's fixed α, 25.78).
+``max_iter``; each forecast mean-predicted and, as the paper's second row, that prediction
+optimised (``model.forecast(window, 8, optimize=True)``). Beside it, from the same frames:
+repeating the current pose and the nearest-training-frame lookup (`selection.lookup`), and
+the best setting of the per-kernel table in ``docs/results.md`` when the default learning was
+asked for (TPAMI's fixed α, mean-prediction, 25.78).
 
     python experiments/forecast_default.py [--learnings map,well_posed]
 
@@ -58,8 +60,8 @@ def main(argv=None) -> None:
         "asked": ASKED,
         "learnings": {k: v for k, v in kept.items() if k not in chosen},
     }
-    print("| learning | mean-prediction | fit s | iterations | converged |")
-    print("|---|---|---|---|---|")
+    print("| learning | mean-prediction | optimisation | fit s | iterations | converged |")
+    print("|---|---|---|---|---|---|")
     for learning in chosen:
         start = time.perf_counter()
         with warnings.catch_warnings():
@@ -67,20 +69,22 @@ def main(argv=None) -> None:
             model = gpdm.GPDM(learning=learning).fit(Y[:N_TRAIN])
         seconds = time.perf_counter() - start
         error = forecast_error(model, Y, starts, AHEAD, WINDOW)
+        optimised = forecast_error(model, Y, starts, AHEAD, WINDOW, optimize=True)
         numbers["learnings"][learning] = {
             "forecast": error,
+            "optimised": optimised,
             "seconds": seconds,
             "n_iter": model.n_iter_,
             "converged": bool(model.converged_),
         }
         mark = " (default)" if learning == DEFAULT_LEARNING else ""
         print(
-            f"| {learning}{mark} | {error:.2f} | {seconds:.0f} | {model.n_iter_} | "
-            f"{model.converged_} |",
+            f"| {learning}{mark} | {error:.2f} | {optimised:.2f} | {seconds:.0f} | "
+            f"{model.n_iter_} | {model.converged_} |",
             flush=True,
         )
-    print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | |")
-    print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | |")
+    print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | | |")
+    print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | | |")
     numbers["seconds"] = time.perf_counter() - begin
     common.save_numbers("forecast_default", numbers)
 

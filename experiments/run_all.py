@@ -581,28 +581,30 @@ def joint_prose(f: dict, j: dict) -> str:
 
 def default_forecast_lines(d: dict, f: dict) -> list[str]:
     """§3.3 with every learning at the constructor's defaults (no per-kernel choice)."""
-    best = chosen_test(f)["linear+rbf"][0]
-    default = d["learnings"][d["default"]]["forecast"]
+    best = chosen_test(f)["linear+rbf"]
+    default = d["learnings"][d["default"]]
     rows = [
-        f"| {_label(name, d['default'])} | {r['forecast']:.2f} | {r['seconds']:.0f} | "
-        f"{r['n_iter']} | {yes(r['converged'])} |"
+        f"| {_label(name, d['default'])} | {r['forecast']:.2f} | {r['optimised']:.2f} | "
+        f"{r['seconds']:.0f} | {r['n_iter']} | {yes(r['converged'])} |"
         for name, r in d["learnings"].items()
     ]
     return [
         "The same protocol with every learning at the constructor's defaults, no per-kernel "
         f"choice (`experiments/forecast_default.py`, {d['seconds']:.0f} s; first-order "
-        "linear+RBF dynamics, the default `max_iter`), mean-prediction, test frames:",
+        "linear+RBF dynamics, the default `max_iter`), test frames:",
         "",
-        "| learning | error | fit s | iterations | converged |",
-        "|---|---|---|---|---|",
+        "| learning | mean-prediction | optimisation | fit s | iterations | converged |",
+        "|---|---|---|---|---|---|",
         *rows,
-        f"| repeat the current pose | {d['repeat']:.2f} | | | |",
+        f"| repeat the current pose | {d['repeat']:.2f} | | | | |",
         f"| nearest training frame, the frame {PAPER['frames_ahead']} after it | "
-        f"{d['lookup']:.2f} | | | |",
+        f"{d['lookup']:.2f} | | | | |",
         "",
-        f"The best setting of the per-kernel table above (linear+RBF, mean-prediction) has "
-        f"{best:.2f}; when the default learning was asked for, the best setting of that table "
-        f"had {d['asked']:.2f}, against the default's {default:.2f} here.",
+        f"The setting the per-kernel table above chose for linear+RBF has {best[0]:.2f} / "
+        f"{best[1]:.2f} (mean-prediction / optimisation). When the default learning was asked "
+        f"for, the best setting of that table had {d['asked']:.2f} (mean-prediction), against "
+        f"the default's {default['forecast']:.2f} by mean-prediction and "
+        f"{default['optimised']:.2f} optimised here.",
         "",
     ]
 

@@ -202,3 +202,35 @@ def test_gplvm_has_no_dynamics_hyperparameters():
     a = gpdm.neg_log_posterior(Ys, Xs, None, beta, w, dynamics=None)
     b = gpdm.neg_log_posterior(Ys, Xs, [5.0, 5.0], beta, w, dynamics=None)
     assert a == b
+
+
+@gpdm.runtime.compute
+def test_vmapped_factorisations_equal_one_at_a_time():
+    """Under vmap the host factorises the whole batch in one call (`linalg._host_call`): the
+    values, inverses and gradients equal those of each member alone, and a member that cannot
+    be factorised is +inf / NaN without touching the others."""
+    from gpdm import linalg
+
+    rng = np.random.default_rng(0)
+    B = rng.standard_normal((4, 6, 6))
+    K = jnp.asarray(B @ B.transpose(0, 2, 1) + 0.5 * np.eye(6))
+    K = K.at[2].set(-jnp.eye(6))  # not positive definite
+    Z = jnp.asarray(rng.standard_normal((4, 6, 2)))
+
+    def nll(K, Z):
+        return linalg.gaussian_nll(K, Z)[0]
+
+    values, (dK, dZ) = jax.jit(jax.vmap(jax.value_and_grad(nll, argnums=(0, 1))))(K, Z)
+    logdets, inverses, _ = jax.jit(jax.vmap(linalg.logdet_inverse))(K)
+    for i in range(4):
+        value, (dK_i, dZ_i) = jax.value_and_grad(nll, argnums=(0, 1))(K[i], Z[i])
+        logdet, inverse, _ = linalg.logdet_inverse(K[i])
+        if i == 2:
+            assert np.isinf(values[i]) and np.isinf(logdets[i]) and np.isnan(inverses[i]).all()
+            continue
+        np.testing.assert_allclose(values[i], value, rtol=1e-14)
+        np.testing.assert_allclose(logdets[i], logdet, rtol=1e-14)
+        np.testing.assert_allclose(inverses[i], inverse, rtol=1e-14)
+        np.testing.assert_allclose(inverse, np.linalg.inv(K[i]), rtol=1e-10)
+        np.testing.assert_allclose(dK[i], dK_i, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(dZ[i], dZ_i, rtol=1e-12, atol=1e-14)

@@ -16,8 +16,9 @@ import pytest
 from scipy.optimize import minimize_scalar
 from synthetic import loop_sequence
 
+import gpdm
 from gpdm import two_stage
-from gpdm.kernels import DynamicsKernel
+from gpdm.kernels import DEFAULT_BETA, DynamicsKernel
 from gpdm.objective import Structure, neg_log_posterior_parts
 from gpdm.runtime import compute
 
@@ -242,3 +243,19 @@ def test_stopping_and_interrupting_return_the_last_completed_iteration(monkeypat
             }
     assert "in the callback after outer iteration 1" in from_callback.message
     assert "during outer iteration 2" in inside.message
+
+
+def test_two_stage_learning_of_the_model_reports_its_em_and_holds_its_theta(capsys):
+    """GPDM(learning="two_stage") end to end: the EM stage learns β2, β3 and α (β1 held, as
+    TPAMI), a progress line per outer iteration, then the X stage; its Θ moves with the
+    number of outer iterations."""
+    Y = 3.0 * loop_sequence(12, D=3)
+    settings = dict(latent_dim=1, learning="two_stage", two_stage_samples=4, max_iter=30)
+    model = gpdm.GPDM(two_stage_iterations=2, **settings).fit(Y, progress=True)
+    err = capsys.readouterr().err
+    assert "gpdm fit, EM [" in err and " 2/2  F " in err and "gpdm fit [" in err
+    assert "EM stage" in model.message_ and "X stage" in model.message_
+    assert model.beta_[0] == 1.0  # TPAMI holds β1
+    assert not np.allclose(model.beta_[1:], DEFAULT_BETA[1:])  # β2, β3 learned by the EM
+    one = gpdm.GPDM(two_stage_iterations=1, **settings).fit(Y)
+    assert not np.allclose(one.alpha_, model.alpha_)  # each outer iteration moves Θ

@@ -377,30 +377,37 @@ def learn(
             X0 = _upsample_latents(first.X, lengths)
             alpha0, beta0, w0 = first.alpha, first.beta, first.w * scale
             free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
+    # the optimisers work on Y / scale; what they report is shifted back to the data's units
+    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
     em = None
     if resolved.method == "two_stage" and free_alpha:
         from .two_stage import estimate_hyperparameters  # blackjax: loaded on first use
 
-        em = estimate_hyperparameters(
-            Y_fit,
-            X0,
-            alpha0,
-            beta0,
-            w0,
-            s,
-            free_alpha=True,
-            free_beta=free_beta,
-            hyper_bounds=settings.hyper_bounds,
-            n_samples=settings.two_stage_samples,
-            n_outer=settings.two_stage_iterations,
-            seed=settings.seed,
-        )
+        n_outer = settings.two_stage_iterations
+        em_bar = ProgressBar(n_outer, "gpdm fit, EM", quantity="F") if progress else None
+        try:
+            em = estimate_hyperparameters(
+                Y_fit,
+                X0,
+                alpha0,
+                beta0,
+                w0,
+                s,
+                free_alpha=True,
+                free_beta=free_beta,
+                hyper_bounds=settings.hyper_bounds,
+                n_samples=settings.two_stage_samples,
+                n_outer=n_outer,
+                seed=settings.seed,
+                callback=None if em_bar is None else _em_reporting(shift, em_bar),
+            )
+        finally:
+            if em_bar is not None:
+                em_bar.close()
         X0, alpha0, beta0, w0 = em.X_mode, em.alpha, em.beta, em.w
         free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
 
     inducing0 = None if settings.inducing is None else initial_inducing(X0, s, settings.inducing)
-    # the optimiser works on Y / scale; what it reports is shifted back to the data's units
-    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
     bar = ProgressBar(resolved.max_iter, "gpdm fit") if progress else None
     try:
         result = fit_map(
@@ -564,6 +571,13 @@ def _upsample_latents(X_sub: Sequence[np.ndarray], lengths: list[int]) -> np.nda
         odd = np.arange(n) % 2 == 1
         out.append(interpolate_in_time(X, odd))
     return np.concatenate(out)
+
+
+def _em_reporting(shift: float, bar: ProgressBar):
+    """The two-stage EM's callback for ``bar``: after each outer iteration, the M-step's ``F``
+    on that iteration's samples (`gpdm.two_stage`) in the data's units (plus ``shift``)."""
+    report = _reporting(shift, bar, None)
+    return lambda i, result: report(i, result.history[-1]["objective"])
 
 
 def _reporting(shift: float, bar: ProgressBar | None, callback):

@@ -143,13 +143,24 @@ def _jax_logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray,
 
 def _logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
     """``(ln|K|, U, jitter)``, ``U`` the upper triangle of ``K⁻¹`` (see `logdet_inverse`):
-    by LAPACK on the host, or on an accelerator in JAX (`on_accelerator`)."""
+    by LAPACK on the host, or on an accelerator in JAX (`on_accelerator`).
+
+    Under ``jax.vmap`` (the M-step of `gpdm.two_stage` maps over its samples) the host gets
+    the whole batch in one callback and factorises its members in turn, rather than one
+    callback per member (10% of that M-step's time on the walkers of its benchmark).
+    """
     if on_accelerator():
         return _jax_logdet_inverse_upper(K)
     n = K.shape[0]
 
     def host(words):
-        scalars, upper = _host_inverse(_from_words(words))
+        K = _from_words(words)  # (n, n), or (..., n, n) for a batch
+        if K.ndim == 2:
+            scalars, upper = _host_inverse(K)
+        else:
+            members = [_host_inverse(k) for k in K.reshape(-1, n, n)]
+            scalars = np.stack([m[0] for m in members]).reshape(*K.shape[:-2], 2)
+            upper = np.stack([m[1] for m in members]).reshape(K.shape)
         return _as_words(scalars), _as_words(upper)
 
     shapes = (
@@ -157,7 +168,7 @@ def _logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp
         jax.ShapeDtypeStruct((n, n, 2), jnp.uint32),
     )
     words = jax.lax.bitcast_convert_type(K.astype(jnp.float64), jnp.uint32)
-    scalars, upper = jax.pure_callback(host, shapes, words, vmap_method="sequential")
+    scalars, upper = jax.pure_callback(host, shapes, words, vmap_method="expand_dims")
     scalars = jax.lax.bitcast_convert_type(scalars, jnp.float64)
     upper = jax.lax.bitcast_convert_type(upper, jnp.float64)
     return scalars[0], upper, scalars[1]

@@ -51,9 +51,15 @@ def rms(values) -> float:
 
 
 def forecast_error(
-    model, Y: np.ndarray, starts: Sequence[int], horizon: int = 8, window: int = 10
+    model,
+    Y: np.ndarray,
+    starts: Sequence[int],
+    horizon: int = 8,
+    window: int = 10,
+    optimize: bool = False,
 ) -> float:
-    """RMS over ``starts`` of the error of the pose forecast ``horizon`` frames after each.
+    """RMS over ``starts`` of the error of the pose forecast ``horizon`` frames after each
+    (``model.forecast``: mean-prediction, or with ``optimize`` that prediction optimised).
 
     ``Y (T, D)`` holds the frames the forecasts see (from ``max(0, t - window + 1)`` to t) and
     their targets ``Y[t + horizon]``; every ``t + horizon < T``.
@@ -63,7 +69,7 @@ def forecast_error(
         observed = Y[max(0, t - window + 1) : t + 1]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", JitterWarning)
-            predicted = model.forecast(observed, horizon)[-1]
+            predicted = model.forecast(observed, horizon, optimize=optimize)[-1]
         errors.append(frame_errors(predicted, Y[t + horizon]))
     return rms(errors)
 
