@@ -206,9 +206,10 @@ def test_gplvm_has_no_dynamics_hyperparameters():
 
 @gpdm.runtime.compute
 def test_vmapped_factorisations_equal_one_at_a_time():
-    """Under vmap the host factorises the whole batch in one call (`linalg._host_call`): the
-    values, inverses and gradients equal those of each member alone, and a member that cannot
-    be factorised is +inf / NaN without touching the others."""
+    """Under vmap the host factorises the whole batch in one call
+    (`linalg._logdet_inverse_upper`): the values, inverses and gradients equal those of each
+    member alone, and a member that cannot be factorised is +inf / NaN without touching the
+    others."""
     from gpdm import linalg
 
     rng = np.random.default_rng(0)

@@ -245,7 +245,7 @@ def test_stopping_and_interrupting_return_the_last_completed_iteration(monkeypat
     assert "during outer iteration 2" in inside.message
 
 
-def test_two_stage_learning_of_the_model_reports_its_em_and_holds_its_theta(capsys):
+def test_two_stage_learning_of_the_model_reports_its_em(capsys):
     """GPDM(learning="two_stage") end to end: the EM stage learns β2, β3 and α (β1 held, as
     TPAMI), a progress line per outer iteration, then the X stage; its Θ moves with the
     number of outer iterations."""

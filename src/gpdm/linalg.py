@@ -147,7 +147,8 @@ def _logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp
 
     Under ``jax.vmap`` (the M-step of `gpdm.two_stage` maps over its samples) the host gets
     the whole batch in one callback and factorises its members in turn, rather than one
-    callback per member (10% of that M-step's time on the walkers of its benchmark).
+    callback per member (a tenth less time per evaluation of that M-step's map term on the
+    walkers of `benchmarks/two_stage.py`).
     """
     if on_accelerator():
         return _jax_logdet_inverse_upper(K)
