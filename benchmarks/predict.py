@@ -15,7 +15,7 @@ loaded with ``GPDM.from_state`` from its saved state (no fitting here). Prints:
 BLAS is held to one thread (OPENBLAS_NUM_THREADS=1 unless already set): on this 2-core machine
 idle BLAS threads spin and slow every evaluation several-fold.
 
-    python benchmarks/predict.py [--samples 25] [--steps 60]
+    python benchmarks/predict.py [--samples 25] [--steps 60] [--seeds 0]
 """
 
 from __future__ import annotations
@@ -84,6 +84,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=25)
     parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--seeds", default="0", help="the timed sampler runs, one per seed")
     args = parser.parse_args()
 
     model = walk_model()
@@ -109,24 +110,26 @@ def main() -> None:
     )
 
     compile_s = best_of(lambda: model.sample(x0, args.steps, args.samples, seed=1), 1)
-    start = time.perf_counter()
-    result = model.sample(x0, args.steps, args.samples, seed=0)
-    seconds = time.perf_counter() - start
-    transitions = result.n_warmup + args.samples * result.thin
-    print(
-        f"HMC: {args.samples} fair samples x {args.steps} steps in {seconds:.1f} s after "
-        f"compilation (target < 30 s), {transitions} transitions x "
-        f"{result.num_integration_steps} leapfrog steps ({result.n_warmup} adaptation, thin "
-        f"{result.thin}); step size {result.step_size:.3g}, acceptance "
-        f"{result.acceptance_rate:.2f}, {result.n_divergent} divergent; the first (compiling) "
-        f"call took {compile_s:.1f} s"
-    )
-    ess = result.ess.ravel()
-    print(
-        f"effective sample size: smallest {ess.min():.1f}, median {np.median(ess):.1f} of "
-        f"{args.samples}; per second: {ess.min() / seconds:.2f} (smallest), "
-        f"{np.median(ess) / seconds:.2f} (median)"
-    )
+    for seed in (int(k) for k in args.seeds.split(",")):
+        start = time.perf_counter()
+        result = model.sample(x0, args.steps, args.samples, seed=seed)
+        seconds = time.perf_counter() - start
+        transitions = result.n_warmup + args.samples * result.thin
+        print(
+            f"HMC, seed {seed}: {args.samples} fair samples x {args.steps} steps in "
+            f"{seconds:.1f} s after compilation (target < 30 s), {transitions} transitions of "
+            f"{result.num_integration_steps} leapfrog steps on average ({result.n_warmup} "
+            f"adaptation, thin "
+            f"{result.thin}); step size {result.step_size:.3g}, acceptance "
+            f"{result.acceptance_rate:.2f}, {result.n_divergent} divergent; the first (compiling) "
+            f"call took {compile_s:.1f} s"
+        )
+        ess = result.ess.ravel()
+        print(
+            f"effective sample size: smallest {ess.min():.1f}, median {np.median(ess):.1f} of "
+            f"{args.samples}; per second: {ess.min() / seconds:.2f} (smallest), "
+            f"{np.median(ess) / seconds:.2f} (median)"
+        )
 
 
 if __name__ == "__main__":

@@ -90,10 +90,16 @@ def loop_model():
     return gpdm.GPDM(latent_dim=3, learning="map").fit(loop_sequence(40, 8), max_iter=200)
 
 
-def test_one_step_samples_follow_eqs_17_18(loop_model):
-    """For one step the target is the Gaussian N(μ_X(x_0), σ²_X(x_0) I) of Eqs. 17–18."""
+@pytest.mark.parametrize("seed", range(6))
+def test_one_step_samples_follow_eqs_17_18(loop_model, seed):
+    """For one step the target is the Gaussian N(μ_X(x_0), σ²_X(x_0) I) of Eqs. 17–18. With
+    the adapted mass matrix, the draws (two transitions apart) are nearly independent; with a
+    fixed trajectory length they resonated on this target (the first coordinate's ESS 22–239
+    of 600 over these seeds, and the mean of seed 4 six Monte Carlo errors off)."""
     x0 = loop_model.X_[0][7]
-    result = loop_model.sample(x0, 1, 600, seed=1, n_warmup=200, thin=2, num_integration_steps=8)
+    result = loop_model.sample(x0, 1, 600, seed=seed, n_warmup=500, thin=2, num_integration_steps=8)
+    assert result.ess.shape == (1, 3)
+    assert result.min_ess > 300
     mu, var = loop_model.dynamics_mean(x0)
     _check_moments(result.samples[:, 0], result.ess[0], mu, var * np.eye(3))
 

@@ -16,9 +16,14 @@ Sampling is blackjax's HMC: Stan-style window adaptation of the step size (dual 
 target acceptance rate) and of a dense mass matrix (successive points of a trajectory are
 strongly correlated), started at the mean-prediction trajectory (the paper: "by initializing
 HMC with mean-prediction, we find that the sampler reaches equilibrium in a small number of
-iterations"), then one chain with thinning. The result reports the mean acceptance
-probability, the number of divergent transitions and the effective sample size of every
-coordinate (``blackjax.diagnostics.effective_sample_size``).
+iterations"), then one chain with thinning. Every transition, in the adaptation and after it,
+draws its number of leapfrog steps uniformly from ``1 … 2L - 1`` (mean ``L``,
+``num_integration_steps``; Neal 2011, §5.4.3, `JitteredHMC`): with a fixed trajectory length
+and a well-adapted mass matrix the trajectory time of a near-Gaussian target can sit near a
+multiple of its period, and the chain then hardly moves in some directions while its draws
+look independent (a resonance; a one-step target drifted 6 Monte Carlo errors from its mean).
+The result reports the mean acceptance probability, the number of divergent transitions and
+the effective sample size of every coordinate (``blackjax.diagnostics.effective_sample_size``).
 """
 
 from __future__ import annotations
@@ -51,7 +56,8 @@ class SampleResult:
         n_divergent: divergent transitions while sampling (energy error above 1000).
         ess: effective sample size of each coordinate of ``samples``, shape ``shape``.
         step_size: the adapted leapfrog step size.
-        num_integration_steps: leapfrog steps per transition.
+        num_integration_steps: the mean number of leapfrog steps per transition (each
+            transition draws its own, uniformly from 1 … 2L - 1).
         n_warmup: adaptation transitions; thin: transitions per kept draw.
         poses: for trajectories, the mean poses ``μ_Y`` of every sample point in data units,
             ``(n_samples, n_steps, D)``, when requested; else None.
@@ -88,6 +94,28 @@ class SampleResult:
         return self.samples[index]
 
 
+class JitteredHMC:
+    """blackjax's HMC with a random number of leapfrog steps per transition, uniform on
+    ``1 … 2L - 1`` for ``num_integration_steps = L``, drawn from the transition's key (module
+    docstring). Has the ``init`` / ``build_kernel`` of a blackjax algorithm, so that
+    ``blackjax.window_adaptation`` adapts it like ``blackjax.hmc``."""
+
+    init = staticmethod(blackjax.hmc.init)
+
+    @staticmethod
+    def build_kernel(integrator=blackjax.mcmc.integrators.velocity_verlet):
+        fixed = blackjax.hmc.build_kernel(integrator)
+
+        def kernel(
+            key, state, logdensity_fn, step_size, inverse_mass_matrix, num_integration_steps
+        ):
+            length_key, key = jax.random.split(key)
+            n = jax.random.randint(length_key, (), 1, 2 * num_integration_steps)
+            return fixed(key, state, logdensity_fn, step_size, inverse_mass_matrix, n)
+
+        return kernel
+
+
 @partial(
     jax.jit,
     static_argnames=(
@@ -118,7 +146,7 @@ def _run_hmc(
 
     warm_key, run_key = jax.random.split(key)
     warmup = blackjax.window_adaptation(
-        blackjax.hmc,
+        JitteredHMC,
         density,
         is_mass_matrix_diagonal=not dense_mass,
         target_acceptance_rate=target_accept,
@@ -126,10 +154,17 @@ def _run_hmc(
         adaptation_info_fn=lambda state, info, adaptation_state: None,
     )
     (state, params), _ = warmup.run(warm_key, init, num_steps=n_warmup)
-    step = blackjax.hmc(density, **params).step
+    kernel = JitteredHMC.build_kernel()
 
     def transition(state, key):
-        state, info = step(key, state)
+        state, info = kernel(
+            key,
+            state,
+            density,
+            params["step_size"],
+            params["inverse_mass_matrix"],
+            num_integration_steps=num_integration_steps,
+        )
         return state, (info.acceptance_rate, info.is_divergent)
 
     def draw(state, key):
@@ -138,6 +173,7 @@ def _run_hmc(
 
     _, (draws, acc, div) = jax.lax.scan(draw, state, jax.random.split(run_key, n_samples))
     ess = blackjax.diagnostics.effective_sample_size(draws[None], chain_axis=0, sample_axis=1)
+    ess = ess.reshape(draws.shape[1:])  # blackjax drops axes of length 1 (one-step trajectories)
     return draws, jnp.mean(acc), jnp.sum(div), ess, params["step_size"]
 
 
@@ -168,7 +204,8 @@ def hmc(
         seed: the random seed; the same seed gives the same draws.
         n_warmup: window-adaptation transitions (discarded).
         thin: transitions per kept draw.
-        num_integration_steps: leapfrog steps per transition.
+        num_integration_steps: the mean number of leapfrog steps per transition, L (each
+            transition draws its own from 1 … 2L - 1: `JitteredHMC`).
         target_accept: the acceptance rate the step size adapts to.
         dense_mass: adapt a dense mass matrix (else diagonal). Successive points of a
             trajectory are strongly correlated; a dense matrix captures that and mixes

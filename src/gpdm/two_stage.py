@@ -19,7 +19,11 @@ each outer iteration ``i`` of :func:`estimate_hyperparameters` is
   ``benchmarks/two_stage.py`` dual averaging over the 10 burn-in transitions from the mode
   gave an ``ε`` whose first block was rejected in 6 of 10 outer iterations, each rejection
   costing 25 trajectories; keeping the last ``ε`` was rejected in 2 of the 9 later ones,
-  right after Θ's largest moves.)
+  right after Θ's largest moves. On the four walkers of ``--stand-in`` the kept ``ε`` needs
+  a second block in 6 of 10 E-steps, 16 blocks in all. A check of the kept ``ε`` on the
+  burn-in's acceptance, with no rescaling growing it more than ×1.25, was tried and dropped:
+  18 blocks, the E-steps 712 s against 666 s side by side, as blocks accepting 0.95-0.97
+  took the place of the collapsed ones.)
 - **M-step**: minimise the samples' average of the complete negative log posterior
 
       F(Θ) = -(1/R) Σ_r ln p(Y, X^(r), Θ) = (1/R) Σ_r L(X^(r), α, β, W)
