@@ -19,9 +19,11 @@ of the first and of the last P predicted points to the nearest training latent p
 the spread of the last P predicted points over s (near 0: the prediction shrank to a point,
 above 1: it grew); the return error, the mean distance between the prediction at t and at
 t - k over the last 150 steps, over s, at k = P and at the best lag k in 10-200; the
-prediction counts as periodic when its best return error is below 0.02. Each model is fitted
-again with ``--check-iter`` iterations and measured the same way (numbers only), because the
-mean-prediction of an unconverged MAP fit depends on where L-BFGS stopped.
+prediction counts as periodic when its best return error is below 0.02 and its last P points
+spread over at least 0.1 s (a prediction that shrank to a point returns to itself at every
+lag, but is no cycle). Each model is fitted again with ``--check-iter`` iterations and
+measured the same way (numbers only), because the mean-prediction of an unconverged MAP fit
+depends on where L-BFGS stopped.
 
 (b) Data: CMU golf swings 64_01-64_04 of subject 64 at 30 Hz (``--golf-divisor 4``:
 112+124+111+103 = 450 frames) as four sequences of one latent space. Encoded with ``wang50``
@@ -80,6 +82,7 @@ GOLF_MODELS = {  # name: (the ``common.LEARNING`` setting, GPDM keyword argument
     "GPDM balanced": ("balanced", {"dynamics": "rbf", "order": 2}),
 }
 PERIODIC = 0.02  # best return error (over the spread) below which a prediction is periodic
+POINT = 0.1  # spread of the last cycle (over the training spread) below which it is a point
 SWING_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 
 
@@ -130,7 +133,7 @@ def cycle_numbers(X: np.ndarray, P: np.ndarray) -> dict:
         "return_error_at_training_period": finite(errors[period - lags[0]]),
         "best_period": int(lags[best]),
         "return_error_at_best_period": finite(errors[best]),
-        "periodic": bool(np.isfinite(errors[best]) and errors[best] < PERIODIC),
+        "periodic": bool(np.isfinite(errors[best]) and errors[best] < PERIODIC and radius >= POINT),
     }
 
 
@@ -365,6 +368,7 @@ def main(argv=None):
             "check_iter": args.check_iter,
             "steps": args.steps,
             "periodic_below": PERIODIC,
+            "point_below": POINT,
             "fixed_alpha": FIXED_ALPHA,
             "models": walk,
         },

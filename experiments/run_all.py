@@ -318,7 +318,8 @@ def fig3_section(g: dict) -> list[str]:
         f"(a) CMU {walk['trial']}, {walk['steps']} mean-prediction steps from the last training "
         'point. Distances are over the spread of the training latents; "periodic" means the '
         "prediction returns to itself within "
-        f"{walk['periodic_below']:g} spreads at its best lag (the training period is "
+        f"{walk['periodic_below']:g} spreads at its best lag without shrinking to a point "
+        f"(its last cycle spans at least {walk['point_below']:g} spreads; the training period is "
         f"{walk['models']['fixed']['linear+rbf']['training_period']} frames). Each model was "
         f"also learned with {walk['check_iter']} instead of {walk['max_iter']} iterations (in "
         "brackets), to show how much its prediction depends on where L-BFGS stops.",
