@@ -156,12 +156,9 @@ def _logdet_inverse_upper(K: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp
 
     def host(words):
         K = _from_words(words)  # (n, n), or (..., n, n) for a batch
-        if K.ndim == 2:
-            scalars, upper = _host_inverse(K)
-        else:
-            members = [_host_inverse(k) for k in K.reshape(-1, n, n)]
-            scalars = np.stack([m[0] for m in members]).reshape(*K.shape[:-2], 2)
-            upper = np.stack([m[1] for m in members]).reshape(K.shape)
+        members = [_host_inverse(k) for k in K.reshape(-1, n, n)]
+        scalars = np.stack([m[0] for m in members]).reshape(*K.shape[:-2], 2)
+        upper = np.stack([m[1] for m in members]).reshape(K.shape)
         return _as_words(scalars), _as_words(upper)
 
     shapes = (
