@@ -174,6 +174,36 @@ def test_e_step_draws_the_posterior_of_x():
     assert 0.5 < np.mean(rates) < 1.0
 
 
+@pytest.mark.parametrize(
+    ("acceptances", "drawn"),
+    [
+        ([0.02] * 25, 11),  # collapsed: sure to fail once 11 of 25 are drawn (0.22 + 14 < 15)
+        ([1.0] * 10 + [0.0] * 15, 21),  # at the 20th, 10 + 5 could still reach 15; the 21st not
+        ([0.9] * 25, 25),  # kept
+        ([0.99] * 25, 25),  # rejected as too high, known only at the end
+    ],
+)
+@compute
+def test_a_tuning_block_stops_once_it_is_sure_to_be_rejected(acceptances, drawn):
+    """`_tuning_block` draws one transition at a time and stops exactly when even accepting
+    every remaining one could not bring the block's mean up to the range's low end."""
+    calls = []
+
+    def chain(state, key, eps, n):
+        assert n == 1
+        calls.append(key)
+        acc = acceptances[len(calls) - 1]
+        return state + 1, eps, jnp.full((1, 2, 1), state), jnp.array([acc]), jnp.array([False])
+
+    state, X, acc, div = two_stage._tuning_block(chain, 0, jax.random.key(0), 0.1, 25, 0.6)
+    assert len(calls) == drawn == state == len(acc) == len(X) == len(div)
+    np.testing.assert_array_equal(acc, acceptances[:drawn])
+    np.testing.assert_array_equal(X[:, 0, 0], np.arange(drawn))  # the chain goes on
+    assert len({str(jax.random.key_data(k)) for k in calls}) == drawn  # a fresh key each
+    calls.clear()  # the last block allowed is drawn whole, whatever its acceptance
+    assert len(two_stage._tuning_block(chain, 0, jax.random.key(0), 0.1, 25, None)[2]) == 25
+
+
 def test_e_step_is_seeded():
     a, b, c = _e_step(3), _e_step(3), _e_step(4)
     np.testing.assert_array_equal(a.X_samples, b.X_samples)

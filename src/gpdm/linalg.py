@@ -53,11 +53,10 @@ def _host_inverse(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     from scipy.linalg import lapack  # on first use: importing scipy.linalg takes 0.4 s
 
     n = K.shape[0]
-    failed = (np.array([np.inf, np.nan]), np.full((n, n), np.nan))
     KF = K.T  # Fortran-ordered view of the same (symmetric) matrix
     scale = float(np.mean(np.diag(K)))
     if not (np.isfinite(scale) and scale > 0):
-        return failed
+        return _failed(n)
     jitter = 0.0
     while True:
         A = KF if jitter == 0.0 else np.asfortranarray(KF + jitter * np.eye(n))
@@ -66,12 +65,18 @@ def _host_inverse(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             break
         jitter = JITTER_START * scale if jitter == 0.0 else 10.0 * jitter
         if jitter > JITTER_MAX * scale * (1 + 1e-9):
-            return failed
+            return _failed(n)
     logdet = 2.0 * np.sum(np.log(np.diag(c)))
     inv, info = lapack.dpotri(c, lower=1, overwrite_c=1)
     if info != 0 or not np.isfinite(logdet):
-        return failed
+        return _failed(n)
     return np.array([logdet, jitter]), inv.T  # lower triangle, Fortran → upper, C-ordered
+
+
+def _failed(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """What `_host_inverse` returns for a matrix it cannot factorise (built only then: an
+    ``(n, n)`` NaN array made on every call cost 0.18 ms of a 1.6 ms factorisation at n = 289)."""
+    return np.array([np.inf, np.nan]), np.full((n, n), np.nan)
 
 
 def _as_words(a: np.ndarray) -> np.ndarray:

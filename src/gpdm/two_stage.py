@@ -14,16 +14,16 @@ each outer iteration ``i`` of :func:`estimate_hyperparameters` is
   acceptance of `TARGET_ACCEPT`. Then, as the paper, the first `TUNE_BLOCK` samples are
   drawn with ``ε`` held and kept only if their mean acceptance probability lies in
   `ACCEPT_RANGE`; otherwise ``ε`` is rescaled and the block drawn again (a rejected block is
-  more burn-in). The remaining samples follow with the same ``ε``, which the next outer
-  iteration keeps. (Adapting in every burn-in was tried: on the three walkers of
-  ``benchmarks/two_stage.py`` dual averaging over the 10 burn-in transitions from the mode
-  gave an ``ε`` whose first block was rejected in 6 of 10 outer iterations, each rejection
-  costing 25 trajectories; keeping the last ``ε`` was rejected in 2 of the 9 later ones,
-  right after Θ's largest moves. On the four walkers of ``--stand-in`` the kept ``ε`` needs
-  a second block in 6 of 10 E-steps, 16 blocks in all. A check of the kept ``ε`` on the
-  burn-in's acceptance, with no rescaling growing it more than ×1.25, was tried and dropped:
-  18 blocks, the E-steps 712 s against 666 s side by side, as blocks accepting 0.95-0.97
-  took the place of the collapsed ones.)
+  more burn-in; one sure to be rejected is cut short, `_tuning_block`). The remaining samples
+  follow with the same ``ε``, which the next outer iteration keeps. (Adapting in every burn-in
+  was tried: on the three walkers of ``benchmarks/two_stage.py`` dual averaging over the 10
+  burn-in transitions from the mode gave an ``ε`` whose first block was rejected in 6 of 10
+  outer iterations, each rejection costing 25 trajectories; keeping the last ``ε`` was rejected
+  in 2 of the 9 later ones, right after Θ's largest moves. On the four walkers of ``--stand-in``
+  the kept ``ε`` needs a second block in 6 of 10 E-steps, 16 blocks in all. A check of the kept
+  ``ε`` on the burn-in's acceptance, with no rescaling growing it more than ×1.25, was tried and
+  dropped: 18 blocks, the E-steps 712 s against 666 s side by side, as blocks accepting
+  0.95-0.97 took the place of the collapsed ones.)
 - **M-step**: minimise the samples' average of the complete negative log posterior
 
       F(Θ) = -(1/R) Σ_r ln p(Y, X^(r), Θ) = (1/R) Σ_r L(X^(r), α, β, W)
@@ -64,7 +64,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .kernels import map_gram
-from .linalg import CholeskyError, logdet_inverse
+from .linalg import CholeskyError, cholesky
 from .objective import Structure, neg_log_posterior_parts
 from .optimize import Evaluations, guarded, lbfgs
 from .runtime import compute
@@ -178,19 +178,20 @@ def w_closed_form(X_samples, beta, Y_obs, s: Structure):
 
     The exact minimiser of ``F`` over W (its W terms are ``Σ_k [½ w_k² y_kᵀ K̄⁻¹ y_k - N ln w_k
     + w_k² / (2κ²)]``); ``N`` counts the observed frames, ``Y_obs (N, D)``, and ``X_samples
-    (R, N_all, d)``. The average inverse is accumulated one sample at a time.
+    (R, N_all, d)``. ``y_kᵀ K̄⁻¹ y_k`` is the samples' average of ``‖L_r⁻¹ y_k‖²``, ``L_r`` the
+    Cholesky factor of ``K_Y(X^(r))`` (`gpdm.linalg.cholesky`), accumulated one sample at a time.
     """
     observed = s.observed_index()
 
     def add(total, X):
-        return total + logdet_inverse(map_gram(X[observed], beta))[1], None
+        L, _ = cholesky(map_gram(X[observed], beta))
+        B = jax.scipy.linalg.solve_triangular(L, Y_obs, lower=True)
+        return total + jnp.sum(B * B, axis=0), None
 
-    N = Y_obs.shape[0]
-    K_inv, _ = jax.lax.scan(add, jnp.zeros((N, N)), X_samples)
-    K_inv = K_inv / X_samples.shape[0]
+    quad, _ = jax.lax.scan(add, jnp.zeros(Y_obs.shape[1]), X_samples)
+    quad = quad / X_samples.shape[0]
     inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
-    quad = jnp.sum(Y_obs * (K_inv @ Y_obs), axis=0)
-    return jnp.sqrt(N / (quad + inv_kappa2))
+    return jnp.sqrt(Y_obs.shape[0] / (quad + inv_kappa2))
 
 
 def _latent_objective(x, alpha, beta, w, Y_obs, s: Structure):
@@ -258,6 +259,27 @@ def _hmc_chain(state, key, step_size, adapt, alpha, beta, w, Y_obs, s, n_steps, 
     return state, jnp.where(adapt, da_final(da), step_size), *out
 
 
+def _tuning_block(chain, state, key, eps, n: int, low: float | None):
+    """The ``n`` transitions of one tuning block, one at a time, or fewer once the block is
+    sure to be rejected: when even ``n`` acceptances from here on would leave its mean
+    acceptance probability below ``low`` (None: never stop early). A block whose step size
+    has passed the leapfrog's stability limit accepts almost nothing, and is known to fail
+    after ``(1 - low) n`` transitions (11 of 25) instead of 25.
+
+    Returns ``(state, positions (k, N, d), acceptance probabilities (k,), divergences (k,))``
+    for the ``k <= n`` transitions drawn.
+    """
+    draws, accs, divs = [], [], []
+    accepted = 0.0
+    for j in range(n):
+        state, _, X, acc, div = chain(state, jax.random.fold_in(key, j), eps, 1)
+        draws, accs, divs = [*draws, X], [*accs, acc], [*divs, div]
+        accepted += float(acc[0])
+        if low is not None and accepted + (n - j - 1) < low * n:
+            break
+    return state, *(jnp.concatenate(a) for a in (draws, accs, divs))
+
+
 @dataclass(frozen=True)
 class EStep:
     """One E-step's draws and diagnostics.
@@ -319,12 +341,13 @@ def e_step(
     low, high = ACCEPT_RANGE
     rates = []
     for block in range(1, MAX_TUNE_BLOCKS + 1):
-        state, _, X_tune, acc_tune, div_tune = chain(
-            state, jax.random.fold_in(k_tune, block), eps, n_tune
+        last = block == MAX_TUNE_BLOCKS
+        state, X_tune, acc_tune, div_tune = _tuning_block(
+            chain, state, jax.random.fold_in(k_tune, block), eps, n_tune, None if last else low
         )
         rate = float(jnp.mean(acc_tune))
         rates.append(rate)
-        if low <= rate <= high or block == MAX_TUNE_BLOCKS:
+        if low <= rate <= high or last:
             break
         # the deficit 1 - a grows about as ε² (the leapfrog energy error is O(ε²) per unit time)
         eps = eps * min(max(math.sqrt((1.0 - TARGET_ACCEPT) / max(1.0 - rate, 1e-3)), 0.2), 2.0)
