@@ -264,7 +264,7 @@ def _tuning_block(chain, state, key, eps, n: int, low: float | None):
     sure to be rejected: when even ``n`` acceptances from here on would leave its mean
     acceptance probability below ``low`` (None: never stop early). A block whose step size
     has passed the leapfrog's stability limit accepts almost nothing, and is known to fail
-    after ``(1 - low) n`` transitions (11 of 25) instead of 25.
+    after ``(1 - low) n + 1`` transitions (11 of 25) instead of ``n``.
 
     Returns ``(state, positions (k, N, d), acceptance probabilities (k,), divergences (k,))``
     for the ``k <= n`` transitions drawn.
