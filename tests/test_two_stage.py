@@ -2,7 +2,8 @@
 HMC against quadrature, the EM ascent of p(Y, Θ) by quadrature, stopping, interrupting, seeds.
 
 Everything runs on one tiny problem (3 frames, d = 1, D = 2, so X is 3-D and p(X | Y, Θ) can
-be integrated on a grid), with settings that compile one HMC block length.
+be integrated on a grid), with settings that compile two HMC chain lengths (25 transitions,
+and the tuning block's one at a time).
 """
 
 from __future__ import annotations
