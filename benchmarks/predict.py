@@ -119,8 +119,7 @@ def main() -> None:
             f"HMC, seed {seed}: {args.samples} fair samples x {args.steps} steps in "
             f"{seconds:.1f} s after compilation (target < 30 s), {transitions} transitions of "
             f"{result.num_integration_steps} leapfrog steps on average ({result.n_warmup} "
-            f"adaptation, thin "
-            f"{result.thin}); step size {result.step_size:.3g}, acceptance "
+            f"adaptation, thin {result.thin}); step size {result.step_size:.3g}, acceptance "
             f"{result.acceptance_rate:.2f}, {result.n_divergent} divergent; the first (compiling) "
             f"call took {compile_s:.1f} s"
         )

@@ -269,15 +269,15 @@ def _tuning_block(chain, state, key, eps, n: int, low: float | None):
     Returns ``(state, positions (k, N, d), acceptance probabilities (k,), divergences (k,))``
     for the ``k <= n`` transitions drawn.
     """
-    draws, accs, divs = [], [], []
+    drawn = []  # (positions, acceptance, divergence) of each transition
     accepted = 0.0
     for j in range(n):
-        state, _, X, acc, div = chain(state, jax.random.fold_in(key, j), eps, 1)
-        draws, accs, divs = [*draws, X], [*accs, acc], [*divs, div]
-        accepted += float(acc[0])
+        state, _, *transition = chain(state, jax.random.fold_in(key, j), eps, 1)
+        drawn.append(transition)
+        accepted += float(transition[1][0])
         if low is not None and accepted + (n - j - 1) < low * n:
             break
-    return state, *(jnp.concatenate(a) for a in (draws, accs, divs))
+    return state, *(jnp.concatenate(a) for a in zip(*drawn))
 
 
 @dataclass(frozen=True)
