@@ -5,8 +5,9 @@ The training set of TPAMI's Table 1 less 10_04 (not in the shared data): CMU 35_
 (219 frames), ``wang50`` encoding, three sequences in one 3-D latent space, first-order
 linear+RBF dynamics, whitened PCA start, hyperparameters from the reference defaults with β1
 held at 1 and w = 1. `gpdm.two_stage.estimate_hyperparameters` runs with TPAMI's settings
-(R = 50 samples, 10 outer iterations, J = K = 10, 10 burn-in trajectories of 100 leapfrog
-steps) unless told otherwise. TPAMI needed about 9 hours for its 289 frames.
+(R = 50 samples, 10 outer iterations, M-step searches of at most J·K = 100 iterations, 10
+burn-in trajectories of 100 leapfrog steps) unless told otherwise. TPAMI needed about 9 hours
+for its 289 frames.
 
 ``--stand-in`` adds a fourth walker in place of TPAMI's 10_04: CMU 07_01 frames 1-280 ×4
 (70 frames), so that the set has TPAMI's 289 frames; for timing only. ``--whole`` times the

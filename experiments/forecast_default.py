@@ -85,6 +85,8 @@ def main(argv=None) -> None:
         )
     print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | | |")
     print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | | |")
+    fitted = numbers["learnings"]
+    numbers["learnings"] = {k: fitted[k] for k in LEARNINGS if k in fitted}  # in their order
     numbers["seconds"] = time.perf_counter() - begin
     common.save_numbers("forecast_default", numbers)
 

@@ -205,8 +205,9 @@ def intro(numbers: dict[str, dict]) -> list[str]:
         "`docs/results/*.json` (one run each, on the CPU machine this project is built on; the "
         f"longest took {longest:.0f} s). Data: CMU motion capture, encoded `nips62` (angles in "
         f"degrees) unless said otherwise; {PAPER['latent_dim']}-D latent spaces, as in the paper. "
-        f"In the TPAMI experiment {which(stopped, learnings, 'learning')} stopped at `max_iter` "
-        f"before converging and a noise precision ended at the box for "
+        f"In the TPAMI experiment {which(stopped, learnings, 'learning')} stopped at an "
+        "iteration limit (`max_iter`, or two_stage's outer EM iterations) before converging and "
+        f"a noise precision ended at the box for "
         f"{which(at_box, learnings, 'learning')} (docs/model.md): where a fit stops at either, "
         "its results depend on both, so they are given for the settings named.",
         "",

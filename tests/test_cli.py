@@ -117,6 +117,26 @@ def test_fit_back_constraint_from_options(work, capsys):
         assert ("observed latents linear in the poses" in out) == shown
 
 
+def test_fit_constant_channels_from_options(work, capsys):
+    """A constant channel is left out of the map term by default (well_posed) and shown by
+    ``gpdm info``; ``--constant-channels keep`` counts it, and the file stores the choice."""
+    Y = np.load(work / "walk.npy")
+    np.save(work / "flat.npy", np.insert(Y, 2, 7.0, axis=1))
+    for choice, left_out in ((None, True), ("keep", False)):
+        out_file = work / f"cc-{choice}.gpdm"
+        options = ["--max-iter", "3"] + ([] if choice is None else ["--constant-channels", choice])
+        status, out, _ = _run(capsys, "fit", work / "flat.npy", *options, "-o", out_file)
+        assert status == 0, out
+        model = load_file(out_file).model
+        assert model.constant_channels == choice
+        assert model.state_.structure.channels == (
+            None if not left_out else tuple(k for k in range(Y.shape[1] + 1) if k != 2)
+        )
+        status, out, _ = _run(capsys, "info", out_file)
+        assert ("constant channels [2] left out of the map term" in out) == left_out
+        assert f"constant_channels={choice!r}" in out
+
+
 def test_fit_well_posed_floors_from_options(work, capsys):
     out_file = work / "floors.gpdm"
     options = ["--dynamics-floor", "0.2", "--map-floor", "0.05", "--max-iter", "3"]

@@ -182,3 +182,38 @@ def test_units_do_not_matter(learning):
         )
         assert m.value_ == pytest.approx(m.neg_log_posterior(), rel=1e-12)
     assert models[1e6].state_.scale == pytest.approx(1e6 * one.state_.scale)
+
+
+# the fill's latent search on the 60-iteration fixed-α model ends 1e-4 apart for poses 1e-11
+# apart (measured), so there the filled frames can only agree to that
+@pytest.mark.parametrize(("learning", "fill_rtol"), [("well_posed", 1e-7), ("fixed", 1e-3)])
+def test_constant_channels_left_out_change_nothing(learning, fill_rtol):
+    """With ``constant_channels="omit"`` a fit of Y with constant channels inserted is the fit
+    of Y: the same latents, hyperparameters, scales of the moving channels, objective value,
+    reconstruction and filled frames, and the constant channels are predicted as their value.
+    Counted (``"keep"``), the same channels change the model."""
+    Y = 20 * loop_sequence(30, 6)
+    Y_c = np.insert(Y, [1, 4, 4], [3.5, -2.0, 0.0], axis=1)  # channels 1, 5, 6 constant
+    moving = np.array([0, 2, 3, 4, 7, 8])
+    missing = np.zeros(30, bool)
+    missing[12:16] = True
+
+    def fit(data, omit):
+        settings = {"learning": learning, "constant_channels": omit}
+        return gpdm.GPDM(latent_dim=2, **settings).fit(data, max_iter=60)
+
+    plain, padded = fit(Y, "omit"), fit(Y_c, "omit")
+    assert padded.state_.structure.channels == tuple(moving)
+    np.testing.assert_allclose(padded.X_[0], plain.X_[0], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(padded.alpha_, plain.alpha_, rtol=1e-6)
+    np.testing.assert_allclose(padded.beta_, plain.beta_, rtol=1e-6)
+    np.testing.assert_allclose(padded.w_[moving], plain.w_, rtol=1e-6)
+    assert padded.value_ == pytest.approx(plain.value_, rel=1e-9)
+    poses = padded.reconstruct(padded.X_[0])[0]
+    np.testing.assert_allclose(poses[:, moving], plain.reconstruct(plain.X_[0])[0], rtol=1e-6)
+    np.testing.assert_array_equal(poses[:, [1, 5, 6]], np.broadcast_to([3.5, -2.0, 0.0], (30, 3)))
+    filled = padded.fill_missing(Y_c, missing)
+    np.testing.assert_allclose(filled[:, moving], plain.fill_missing(Y, missing), rtol=fill_rtol)
+    kept = fit(Y_c, "keep")
+    assert kept.state_.structure.channels is None
+    assert abs(np.log(kept.beta_[2] / plain.beta_[2])) > 0.01

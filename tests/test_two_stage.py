@@ -34,7 +34,7 @@ W = np.ones(2)
 X_START = np.full((N, 1), 0.1)
 # burn-in, tuning block and remaining samples are all 25 transitions: one compiled chain
 CHAIN = dict(n_samples=50, n_burnin=two_stage.TUNE_BLOCK, n_leapfrog=4)
-RUN = dict(free_beta=(False, True, True), n_w_steps=2, n_opt_iter=3, seed=0, **CHAIN)
+RUN = dict(free_beta=(False, True, True), n_m_iter=6, seed=0, **CHAIN)
 GRID = np.linspace(-6.0, 6.0, 73)
 MESH = np.stack(np.meshgrid(GRID, GRID, GRID, indexing="ij"), axis=-1).reshape(-1, N)
 
@@ -133,7 +133,7 @@ def test_batched_objective_is_exact():
     free = (False, True, True)
     map_block = compute(
         lambda b: float(
-            two_stage._map_block_vg(np.log(b), X_samples, ALPHA, BETA, W, Y, S, free)[0]
+            two_stage.map_block(np.log(b), X_samples, ALPHA, jnp.asarray(BETA), W, Y, S, free)
         )
     )
     dyn_block = compute(
@@ -146,6 +146,59 @@ def test_batched_objective_is_exact():
     F_alpha = compute(two_stage.mean_objective)(X_samples, alpha2, BETA, W, Y, S)
     assert float(F_beta) - F == pytest.approx(map_block(beta2[1:]) - map_block(BETA[1:]))
     assert float(F_alpha) - F == pytest.approx(dyn_block(alpha2) - dyn_block(ALPHA))
+
+
+def test_profiled_map_block_is_the_minimum_over_w_and_its_gradient_is_exact():
+    """G(β) = min_W map_block: equal to map_block at w*(β), below it at any other W, and its
+    gradient (∂F/∂β at w*, the envelope theorem) matches central differences of G."""
+    rng = np.random.default_rng(3)
+    X_samples = rng.standard_normal((CHAIN["n_samples"], N, 1))
+    free = (False, True, True)
+
+    @compute
+    def G(ln_b):
+        value, grad = two_stage._map_block_vg(ln_b, X_samples, ALPHA, BETA, W, Y, S, free)
+        return float(value), np.asarray(grad)
+
+    @compute
+    def block(ln_b, w):
+        return float(two_stage.map_block(ln_b, X_samples, ALPHA, jnp.asarray(BETA), w, Y, S, free))
+
+    ln_b = np.log(BETA[1:]) + np.array([0.3, -0.2])
+    beta = np.concatenate([[BETA[0]], np.exp(ln_b)])
+    w_star = np.asarray(compute(two_stage.w_closed_form)(X_samples, beta, Y, S))
+    value, grad = G(ln_b)
+    assert value == pytest.approx(block(ln_b, w_star), rel=1e-13)
+    for step in 1e-2 * rng.standard_normal((4, 2)):
+        assert block(ln_b, w_star * np.exp(step)) > value
+    h = 1e-5
+    numeric = [(G(ln_b + h * e)[0] - G(ln_b - h * e)[0]) / (2 * h) for e in np.eye(2)]
+    np.testing.assert_allclose(grad, numeric, rtol=1e-6, atol=1e-8)
+
+
+def test_m_step_reaches_a_stationary_point_of_F():
+    """After the M-step, ∂F/∂(ln α, ln β2, ln β3, ln w) is zero inside the box and points out
+    of it at a bound (the box problem's optimality conditions)."""
+    rng = np.random.default_rng(4)
+    X_samples = 0.5 * rng.standard_normal((CHAIN["n_samples"], N, 1))
+    args = dict(free_alpha=True, free_beta=(False, True, True), bounds=(1e-6, 1e6), n_iter=200)
+    alpha, beta, w, before, after = two_stage.m_step(X_samples, ALPHA, BETA, W, Y, S, **args)
+    assert after < before
+
+    @compute
+    def F(theta):
+        a, b, v = np.exp(theta[:4]), np.exp(np.concatenate([[0.0], theta[4:6]])), np.exp(theta[6:])
+        return float(two_stage.mean_objective(X_samples, a, b, v, Y, S))
+
+    theta = np.log(np.concatenate([alpha, beta[1:], w]))
+    h = 1e-5
+    grad = np.array([(F(theta + h * e) - F(theta - h * e)) / (2 * h) for e in np.eye(theta.size)])
+    low = np.isclose(theta, np.log(1e-6)) & (np.arange(theta.size) < 6)
+    high = np.isclose(theta, np.log(1e6)) & (np.arange(theta.size) < 6)
+    inside = ~(low | high)
+    assert inside.sum() >= 4  # the two w_k and at least two of α, β are inside the box
+    np.testing.assert_allclose(grad[inside], 0.0, atol=1e-4)
+    assert np.all(grad[low] > 0) and np.all(grad[high] < 0)  # the box holds them there
 
 
 def _e_step(seed):
@@ -220,14 +273,15 @@ def test_em_raises_the_marginal_posterior_of_theta():
     """ln p(Y, Θ) = ln ∫ exp(-L(X, Θ)) dX by quadrature rises with every outer iteration."""
     bounds = (1e-2, 1e2)
     result = _estimate(free_alpha=False, hyper_bounds=bounds, n_outer=3, **RUN)
-    assert result.n_outer == 3 and not result.converged and "n_outer" in result.message
+    # the exact M-step takes β to its lower bound at once here; Θ then stops moving
+    assert result.n_outer >= 2 and ("n_outer" in result.message or result.converged)
     values = [_grid_posterior(ALPHA, BETA, W)[1]]
     for h in result.history:
         theta = (np.array(h[name]) for name in ("alpha", "beta", "w"))
         values.append(_grid_posterior(*theta)[1])
         assert h["objective"] <= h["objective_before"] + 1e-9  # the M-step lowers F
         assert h["seconds"] > 0 and 0 < h["acceptance"] <= 1
-    assert np.all(np.diff(values) > 0), values
+    assert values[1] > values[0] and np.all(np.diff(values) > -1e-9), values
     np.testing.assert_array_equal(result.alpha, ALPHA)  # held
     assert result.beta[0] == 1.0 and np.all((result.beta >= bounds[0]) & (result.beta <= bounds[1]))
     assert np.all(np.isfinite(result.w)) and np.all(result.w > 0)

@@ -71,7 +71,13 @@ def _nlp(Y_list=Y, X_list=None, **kw):
         (lambda: gpdm.GPDM().fit(Y, X_init=[np.zeros((11, 3))]), r"X_init: expected latent arrays"),
         (lambda: gpdm.GPDM(hyper_bounds=(1.0, 0.5)).fit(Y), r"hyper_bounds"),
         (
-            lambda: gpdm.GPDM(w_prior_variance=None).fit(np.c_[Y, np.ones(12)]),
+            lambda: gpdm.GPDM(constant_channels="drop").fit(Y),
+            r"constant_channels: expected one of 'omit', 'keep', got 'drop'",
+        ),
+        (
+            lambda: gpdm.GPDM(w_prior_variance=None, constant_channels="keep").fit(
+                np.c_[Y, np.ones(12)]
+            ),
             r"Y: channels \[5\] are constant",
         ),
         (lambda: _nlp(X_list=[np.zeros((12, 2))] * 2), r"X_list: expected one latent array per"),

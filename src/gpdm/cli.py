@@ -36,6 +36,7 @@ from .mocap.encode import PRESETS, ROOT_ROTATIONS
 from .progress import ProgressBar
 from .settings import (
     BACK_CONSTRAINTS,
+    CONSTANT_CHANNELS,
     DYNAMICS_FLOOR,
     HYPER_RANGE,
     LEARNINGS,
@@ -463,6 +464,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "inducing": args.inducing,
         "sparse_method": args.sparse_method,
         "back_constraint": args.back_constraint,
+        "constant_channels": args.constant_channels,
         **{k: v for k in ("dynamics_floor", "map_floor") if (v := getattr(args, k)) is not None},
     }
 
@@ -1109,6 +1111,13 @@ def _add_model_options(p, what: str) -> None:
         help="linear: each observed frame's latent point is a linear function of its pose, so "
         "the cycles of a motion stay together (default with well_posed); none: every point "
         "free (the paper; default with the other learnings)",
+    )
+    p.add_argument(
+        "--constant-channels",
+        choices=CONSTANT_CHANNELS,
+        help="omit: channels that never move stay out of the map term (default with "
+        "well_posed and two_stage); keep: every channel counts (the reference implementation; "
+        "default with the other learnings)",
     )
     p.add_argument(
         "--balance",

@@ -277,7 +277,9 @@ def fit_map(
             X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts, basis_j, rows)
             if s.priors is not None:
                 X = unit_scale(X, seen=X_obs_index)[0]
-            consts[2] = _w_closed_form(X[X_obs_index], beta, Yj, inv_kappa2)
+            Y_map, _ = s.in_map(Yj, consts[2])
+            w_map = _w_closed_form(X[X_obs_index], beta, Y_map, inv_kappa2)
+            consts[2] = s.with_map_w(consts[2], w_map)
         budget = max_iter - len(history)
         if alternate:
             budget = min(budget, w_every)
@@ -355,16 +357,18 @@ def learn(
     Yc = centre(Ys, masks, mean)
     s = model_structure(settings, Yc, masks, settings.w_prior_variance)
     Y_all = np.concatenate(Yc)
-    spread = Y_all[observed].std(axis=0)
+    Y_map = s.in_map(Y_all[observed], np.ones(D))[0]  # the observed poses' channels in the map
+    spread = Y_map.std(axis=0)
     if s.w_prior_variance is None and np.any(spread <= 1e-12 * spread.max()):
         bad = np.flatnonzero(spread <= 1e-12 * spread.max()).tolist()
         raise InputError(
             f"Y: channels {bad} are constant; without a prior on w (w_prior_variance=None) "
-            "their scale w_k grows without bound. Drop them or set w_prior_variance"
+            "their scale w_k grows without bound. Drop them, set w_prior_variance or "
+            "constant_channels='omit'"
         )
     X0 = initial_latents(settings, Y_all, lengths, masks, X_init)
     check_inducing(settings.inducing, s)
-    scale = data_scale(Y_all[observed]) if resolved.standardize else 1.0
+    scale = data_scale(Y_map) if resolved.standardize else 1.0
     Y_fit = Y_all[s.observed_index()] / scale  # the observed poses the optimiser sees
     alpha0, beta0, w0 = resolved.alpha0, resolved.beta0, np.ones(D)
     free_alpha, free_beta, w_update = resolved.free_alpha, resolved.free_beta, settings.w_update
@@ -378,7 +382,7 @@ def learn(
             alpha0, beta0, w0 = first.alpha, first.beta, first.w * scale
             free_alpha, free_beta, w_update = False, (False, False, False), "fixed"
     # the optimisers work on Y / scale; what they report is shifted back to the data's units
-    shift = units_shift(len(s.observed_index()), D, scale, s.w_prior_variance)
+    shift = units_shift(len(s.observed_index()), Y_map.shape[1], scale, s.w_prior_variance)
     em = None
     if resolved.method == "two_stage" and free_alpha:
         from .two_stage import estimate_hyperparameters  # blackjax: loaded on first use
@@ -489,7 +493,8 @@ def initial_inducing(X: np.ndarray, s: Structure, M: int) -> tuple[np.ndarray, n
 
 
 def data_scale(Y_obs: np.ndarray) -> float:
-    """σ = sqrt(mean channel variance) of centred observed poses ``Y_obs (N, D)``.
+    """σ = sqrt(mean channel variance) of centred observed poses ``Y_obs (N, D)`` (the
+    channels that enter the map term).
 
     Learning on ``Y / σ`` makes a fit independent of the data's units: every quantity the
     optimiser sees (``Y W``, the kernels, the start ``w = 1``, the W prior) is then the same
@@ -502,7 +507,8 @@ def data_scale(Y_obs: np.ndarray) -> float:
 
 
 def units_shift(n_obs: int, D: int, scale: float, kappa2: float | None) -> float:
-    """``L(data) - L(data / scale)`` at corresponding parameters (``w = w_σ / scale``).
+    """``L(data) - L(data / scale)`` at corresponding parameters (``w = w_σ / scale``), for
+    ``n_obs`` observed frames and ``D`` channels in the map term.
 
     The map term's ``-N Σ ln w_k`` grows by ``N D ln σ``; the W prior's normalising constant,
     with κ² in units of σ⁻², falls by ``D ln σ``; every other term is unchanged.

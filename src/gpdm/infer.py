@@ -57,8 +57,18 @@ def pose_misfit(
     `new_sequence_nll`'s ``likelihood="mean"``. The second value is a zero jitter, for the
     calling convention of the densities.
     """
-    R = (Y_obs - map_cross(X, p.map.inputs, p.beta) @ p.map.weights) * p.w
+    R = map_residual(map_cross(X, p.map.inputs, p.beta), p, Y_obs)
     return 0.5 * jnp.sum(R * R), jnp.zeros(())
+
+
+def map_residual(K_cross: jnp.ndarray, p: Predictor, Y_obs: jnp.ndarray) -> jnp.ndarray:
+    """``(Ỹ - μ_Y) W`` on the channels in the map term (``p.channels``), ``(T, D_map)``, for
+    centred poses ``Y_obs (T, D)`` and the cross kernel ``K_cross (T, N_obs)`` of their
+    latent points with the training ones."""
+    if p.channels is None:
+        return (Y_obs - K_cross @ p.map.weights) * p.w
+    c = p.channels
+    return (Y_obs[:, c] - K_cross @ p.map.weights[:, c]) * p.w[c]
 
 
 def new_sequence_nll(
@@ -92,12 +102,14 @@ def new_sequence_nll(
     X_obs = X_new if observed is None else X_new[np.asarray(observed)]
     if likelihood == "mean":
         misfit, jit_y = pose_misfit(X_obs, p, Y_obs)
-        L_map = p.beta[2] * misfit + 0.5 * Y_obs.size * jnp.log(2.0 * math.pi / p.beta[2])
+        n_values = Y_obs.size if p.channels is None else X_obs.shape[0] * p.channels.shape[0]
+        L_map = p.beta[2] * misfit + 0.5 * n_values * jnp.log(2.0 * math.pi / p.beta[2])
     else:
         K_cross = map_cross(X_obs, p.map.inputs, p.beta)
-        R = (Y_obs - K_cross @ p.map.weights) * p.w
+        R = map_residual(K_cross, p, Y_obs)
         L_map, jit_y = conditional_nll(map_gram(X_obs, p.beta), K_cross, p.map.inverse, R)
-    L_map = L_map + scale_jacobian(X_obs.shape[0], p.w)
+    w_map = p.w if p.channels is None else p.w[p.channels]
+    L_map = L_map + scale_jacobian(X_obs.shape[0], w_map)
     L_dyn, jit_x = latent_prior(X_new, s.sequence(X_new.shape[0])), jnp.zeros(())
     if s.kernel is not None:
         pairs, jit_x = pairs_nll(p, s, X_new)
@@ -190,7 +202,9 @@ def new_sequence_starts(
     p = state.predictor
     Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
     X_train, Y_train = state.observed_frames()
-    X_seen = nearest_latents(Yc, mask, Y_train, X_train, state.w)
+    Y_map, w_map = state.structure.in_map(Yc, state.w)  # the channels the map's likelihood counts
+    Y_train_map = state.structure.in_map(Y_train, state.w)[0]
+    X_seen = nearest_latents(Y_map, mask, Y_train_map, X_train, w_map)
     X_seen = minimize_points(
         lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
     ).X

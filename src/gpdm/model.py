@@ -101,6 +101,12 @@ class GPDM:
             frames' points stay free. ``"none"``: every point free (the paper). None (default):
             ``"linear"`` for ``"well_posed"``, else ``"none"``; ``"two_stage"`` samples every
             point and takes ``"none"`` only.
+        constant_channels: ``"omit"``: channels constant on every observed frame stay out of
+            the map term, so a fit does not depend on whether they are there (their data
+            term is zero, and their share of ``D/2 ln|K_Y|`` would only push the map noise
+            down); they are predicted as their constant and their ``w_k`` keeps its start
+            value. ``"keep"``: every channel counts (the reference implementation). None
+            (default): ``"omit"`` for ``"well_posed"`` and ``"two_stage"``, else ``"keep"``.
         seed: seed of random choices.
         max_iter, ftol, gtol: the most L-BFGS iterations (None: 5000 for ``"well_posed"``,
             whose fits stop at their optimum, else 1000); stop when the relative decrease of L

@@ -76,6 +76,9 @@ class Structure:
             (`gpdm.sparse.sparse_nll`).
         priors: None for the paper's posterior; the well-posed learning's `gpdm.priors.Priors`
             otherwise (the latents enter at unit scale, and its priors replace ``Σ ln θ``).
+        channels: the channels that enter the map term and the W prior (their poses and
+            ``w_k``), or None for all; ``constant_channels="omit"`` leaves out those that are
+            constant on every observed frame (`gpdm.state.moving_channels`).
     """
 
     lengths: tuple[int, ...]
@@ -87,6 +90,7 @@ class Structure:
     observed: tuple[int, ...] | None = None
     sparse_method: str = sparse.DEFAULT_SPARSE_METHOD
     priors: Priors | None = None
+    channels: tuple[int, ...] | None = None
 
     @property
     def order(self) -> int:
@@ -106,6 +110,21 @@ class Structure:
         if self.observed is None:
             return np.arange(self.n_frames)
         return np.asarray(self.observed, dtype=int)
+
+    def in_map(self, Y: jnp.ndarray, w: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """``(Y[:, channels], w[channels])``: poses ``Y (n, D)`` and scales ``w (D,)`` of the
+        channels that enter the map term (all of them for ``channels=None``)."""
+        if self.channels is None:
+            return Y, w
+        index = np.asarray(self.channels, dtype=int)
+        return Y[:, index], w[index]
+
+    def with_map_w(self, w: jnp.ndarray, w_map: jnp.ndarray) -> jnp.ndarray:
+        """``w (D,)`` with the scales of the channels in the map term replaced by ``w_map``;
+        the others keep theirs (no term of the objective holds them)."""
+        if self.channels is None:
+            return w_map
+        return w.at[np.asarray(self.channels, dtype=int)].set(w_map)
 
     def dynamics_index(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
         """Index arrays of the dynamics pairs, none crossing a sequence boundary.
@@ -261,8 +280,9 @@ def neg_log_posterior_parts(
         X, U_Y, U_X = unit_scale(X, U_Y, U_X, seen=seen)
         L_hyper = prior_nll(alpha, beta, s.priors)
     X_obs = X[s.observed_index()] if s.observed is not None else X
-    L_map, jit_y = map_nll(X_obs, beta, w, Y_obs, U_Y, s.sparse_method)
-    L_w = w_prior(w, s.w_prior_variance)
+    Y_map, w_map = s.in_map(Y_obs, w)
+    L_map, jit_y = map_nll(X_obs, beta, w_map, Y_map, U_Y, s.sparse_method)
+    L_w = w_prior(w_map, s.w_prior_variance)
     L_dyn, jit_x = dynamics_nll(X, alpha, s, U_X)
     total = L_map + L_w + s.balance * L_dyn + L_hyper
     return {

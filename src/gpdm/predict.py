@@ -75,6 +75,8 @@ class Predictor(NamedTuple):
         dynamics: the dynamics GP (inputs ``Z (M, order·d)``, weights ``K_X⁻¹ X_out``), or
             None for a model without dynamics.
         alpha: dynamics hyperparameters, paper order (empty without dynamics).
+        channels: indices of the channels in the map term (`gpdm.objective.Structure`), the
+            ones a new pose's likelihood counts; None for all.
     """
 
     map: GPCache
@@ -83,6 +85,7 @@ class Predictor(NamedTuple):
     mean: jnp.ndarray
     dynamics: GPCache | None
     alpha: jnp.ndarray
+    channels: jnp.ndarray | None
 
 
 # ----------------------------------------------------------------- factorising once
@@ -156,7 +159,8 @@ def build_predictor(
         U_X = jnp.asarray(U_X)
         K_uu, K_uf = s.kernel.cross(U_X, U_X, alpha), s.kernel.cross(U_X, Z, alpha)
         dyn = _cache(K_uu, U_X, X_out, "the dynamics K_uu", K_uf, 1.0 / alpha[-1])
-    return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, alpha)
+    channels = None if s.channels is None else jnp.asarray(s.channels)
+    return Predictor(map_gp, beta, jnp.asarray(w), jnp.asarray(mean), dyn, alpha, channels)
 
 
 def map_cache(X_obs, Y_obs, beta, U_Y=None) -> GPCache:

@@ -68,6 +68,12 @@ def format_info(saved, path: str) -> str:
             if state.settings.latent_constraint == "linear"
             else ""
         )
+        + (
+            f"; constant channels {sorted(set(range(D)) - set(state.structure.channels))} "
+            "left out of the map term"
+            if state.structure.channels is not None
+            else ""
+        )
     )
     priors = state.structure.priors
     if priors is not None:

@@ -49,6 +49,10 @@ W_UPDATES = ("gradient", "closed_form")
 #: ``"linear"``: the observed frames' latent points are linear functions of their poses
 #: (`gpdm.init.span_basis`); ``"none"``: every latent point free
 BACK_CONSTRAINTS = ("none", "linear")
+#: ``"omit"``: channels constant on every observed frame stay out of the map term (their data
+#: term is zero, so their share of ``D/2 ln|K_Y|`` only rewards a smaller ``K_Y``, i.e. less
+#: map noise); ``"keep"``: every channel counts, as in the reference implementation
+CONSTANT_CHANNELS = ("omit", "keep")
 INITS = ("pca", "random")
 #: the widest box for the hyperparameters: outside it the kernel matrices overflow
 HYPER_RANGE = (1e-100, 1e100)
@@ -107,6 +111,7 @@ class Settings:
     w_every: int = 10
     init: str = "pca"
     back_constraint: str | None = None
+    constant_channels: str | None = None
     seed: int = 0
     max_iter: int | None = None
     ftol: float | None = None
@@ -143,6 +148,8 @@ class Settings:
         check_choice(self.init, INITS, "init")
         if self.back_constraint is not None:
             check_choice(self.back_constraint, BACK_CONSTRAINTS, "back_constraint")
+        if self.constant_channels is not None:
+            check_choice(self.constant_channels, CONSTANT_CHANNELS, "constant_channels")
         check_count(self.w_every, "w_every")
         check_count(self.seed, "seed", least=0)
         if self.max_iter is not None:
@@ -203,6 +210,16 @@ class Settings:
         if self.back_constraint is not None:
             return self.back_constraint
         return "linear" if self.method == "well_posed" else "none"
+
+    @property
+    def omits_constant(self) -> bool:
+        """Whether constant channels stay out of the map term: ``constant_channels``, or the
+        learning's default (``"omit"`` for ``"well_posed"`` and ``"two_stage"``; the published
+        learnings ``"map"``, ``"balanced"`` and ``"fixed"`` count every channel, as the
+        reference implementation)."""
+        if self.constant_channels is not None:
+            return self.constant_channels == "omit"
+        return self.method in ("well_posed", "two_stage")
 
     @property
     def method(self) -> str:
@@ -339,7 +356,8 @@ class Settings:
         ``fix_dynamics`` as for ``learning=None``; ``fix_dynamics=False`` meant "learn α".
         Sparse models saved before ``sparse_method`` existed learned with Titsias's bound.
         Files that stored ``learning`` as None were written when the default learning was
-        ``"map"``, and load as such; files without ``back_constraint`` learned free latents.
+        ``"map"``, and load as such; files without ``back_constraint`` learned free latents, and
+        files without ``constant_channels`` counted every channel.
         """
         if not isinstance(data, dict):
             raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
@@ -350,6 +368,8 @@ class Settings:
             values["learning"] = _learning_before_well_posed(values)
         if "back_constraint" not in values:  # written before it existed: free latents
             values["back_constraint"] = "none"
+        if "constant_channels" not in values:  # written before it existed: every channel
+            values["constant_channels"] = "keep"
         if values.get("inducing") is not None and "sparse_method" not in values:
             values["sparse_method"] = "vfe"
         return settings_from(values)

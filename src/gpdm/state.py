@@ -39,6 +39,20 @@ def w_prior_in_data_units(kappa2: float | None, scale: float) -> float | None:
     return None if kappa2 is None else kappa2 / scale**2
 
 
+def moving_channels(Yc: Sequence[np.ndarray], masks: Sequence[np.ndarray] | None):
+    """The channels of sequences ``Yc`` (``(T_i, D)``) that are not constant on the observed
+    frames (standard deviation above ``1e-12`` times the largest), as a tuple of indices, or
+    None when every channel moves. A constant channel's data term in the map is zero, so it
+    carries nothing about the latents or the kernel; left in, its share of ``D/2 ln|K_Y|``
+    only rewards a smaller ``K_Y`` (less map noise)."""
+    Y = np.concatenate(Yc if masks is None else [a[~m] for a, m in zip(Yc, masks)])
+    spread = Y.std(axis=0)
+    moving = spread > 1e-12 * spread.max()
+    if not moving.any():
+        raise InputError("Y: every channel is constant; there is nothing to learn")
+    return None if moving.all() else tuple(int(k) for k in np.flatnonzero(moving))
+
+
 def model_structure(
     settings: Settings,
     Yc: Sequence[np.ndarray],
@@ -47,7 +61,8 @@ def model_structure(
 ) -> Structure:
     """The objective's `Structure` for ``settings`` and centred sequences ``Yc`` (their
     ``masks``), with the W prior ``w_prior_variance`` in the units of ``Yc``; the well-posed
-    learning's prior rates come from the data (`gpdm.priors.well_posed_priors`)."""
+    learning's prior rates come from the data (`gpdm.priors.well_posed_priors`), from the
+    channels that enter the map term (`Settings.omits_constant`, `moving_channels`)."""
     resolved = settings.resolve(Yc[0].shape[1])
     s = structure(
         [len(a) for a in Yc],
@@ -59,10 +74,12 @@ def model_structure(
         masks=masks,
         sparse_method=settings.sparse,
     )
+    if settings.omits_constant:
+        s = dataclasses.replace(s, channels=moving_channels(Yc, masks))
     if resolved.method != "well_posed":
         return s
     priors = well_posed_priors(
-        Yc,
+        [s.in_map(a, np.ones(a.shape[1]))[0] for a in Yc],
         masks,
         kernel=s.kernel,
         latent_dim=settings.latent_dim,

@@ -29,16 +29,25 @@ each outer iteration ``i`` of :func:`estimate_hyperparameters` is
       F(Θ) = -(1/R) Σ_r ln p(Y, X^(r), Θ) = (1/R) Σ_r L(X^(r), α, β, W)
 
   (`gpdm.objective.neg_log_posterior_parts`: hyperpriors, W prior and balance factor
-  included; the HMC energy is the same ``L``), by ``n_w_steps`` rounds of (a) every ``w_k`` in
-  closed form, ``w_k² = N / (y_kᵀ K̄⁻¹ y_k + 1/κ²)`` with ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, the
-  exact minimiser of ``F`` over ``W``, and (b) ``n_opt_iter`` L-BFGS-B iterations on ``ln α``
-  and the free ``ln β`` in the box ``hyper_bounds`` (two separate searches, as ``F``
-  separates; see :func:`m_step`).
+  included; the HMC energy is the same ``L``, and with ``s.channels`` the map term counts
+  only the channels that move, `gpdm.state.moving_channels`). ``F`` separates into a map
+  block (β, W) and a dynamics block (α). W has a closed form for any β, ``w_k² = N / (y_kᵀ K̄⁻¹
+  y_k + 1/κ²)`` with ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, so the map block is minimised over
+  ``ln β`` alone with W at that closed form (W profiled out; the gradient is ``∂F/∂β`` at it,
+  by the envelope theorem), and the dynamics block over ``ln α``: two L-BFGS-B searches in
+  the box ``hyper_bounds``, each of at most ``n_m_iter`` iterations (see :func:`m_step`).
+  TPAMI alternate J = 10 closed-form W steps with K = 10 L-BFGS iterations on α and β; that
+  budget is ``n_m_iter = J·K``. Their alternation does not reach the M-step's minimum in it:
+  on one E-step's samples of the four walkers of ``benchmarks/two_stage.py --stand-in`` it
+  ended at ``F = -3122.63`` after 108 evaluations, the profiled search at -3136.57 after 27
+  (docs/model.md). (Profiled, ``F`` falls without end towards a noise-free map when
+  constant channels are counted: their data term is zero and their share of ``D/2 ln|K_Y|``
+  rewards a smaller ``K_Y``; so this learning leaves them out by default.)
 
 The outer loop stops after ``n_outer`` iterations, or earlier when no ``ln α_j``, ``ln β_j`` or
 ``w_k`` moved by more than `TOLERANCE` in one iteration (the authors' rule). TPAMI's settings
-are the defaults: ``R = 50``, 10 outer iterations, 10 W rounds of 10 L-BFGS iterations, 10
-burn-in transitions of 100 leapfrog steps.
+are the defaults: ``R = 50``, 10 outer iterations, an M-step budget of 10 × 10 L-BFGS
+iterations, 10 burn-in transitions of 100 leapfrog steps.
 
 Interrupting (Ctrl-C, i.e. ``KeyboardInterrupt``, also when raised by the callback) or a
 callback returning True ends the run cleanly: the result holds the Θ of the last *completed*
@@ -83,8 +92,6 @@ MAX_TUNE_BLOCKS = 5
 INITIAL_STEP_SIZE = 0.01
 #: the outer loop stops when no ln α, ln β or w moves by more than this (the authors' rule)
 TOLERANCE = 1e-4
-#: the M-step's W rounds end early once a round moves no w_k and no ln β_j by more than this
-INNER_TOLERANCE = TOLERANCE / 10
 #: L-BFGS-B's tolerances (relative decrease of the objective; largest projected gradient). A
 #: relative 1e-8 of F is a few 1e-5 on the walkers, far below F's Monte Carlo spread (O(10)
 #: from one E-step's samples to the next), so tighter searches would buy nothing
@@ -168,13 +175,10 @@ def dynamics_block(ln_alpha, X_samples, beta, w, Y_obs, s: Structure):
     )
 
 
-_map_block_vg = jax.jit(jax.value_and_grad(map_block), static_argnums=(6, 7))
-_dynamics_block_vg = jax.jit(jax.value_and_grad(dynamics_block), static_argnums=5)
-
-
 @partial(jax.jit, static_argnums=3)
 def w_closed_form(X_samples, beta, Y_obs, s: Structure):
-    """``w_k = sqrt(N / (y_kᵀ K̄⁻¹ y_k + 1/κ²))``, ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, shape ``(D,)``.
+    """``w_k = sqrt(N / (y_kᵀ K̄⁻¹ y_k + 1/κ²))``, ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, for the
+    channels in the map term (``s.channels``), shape ``(D_map,)``.
 
     The exact minimiser of ``F`` over W (its W terms are ``Σ_k [½ w_k² y_kᵀ K̄⁻¹ y_k - N ln w_k
     + w_k² / (2κ²)]``); ``N`` counts the observed frames, ``Y_obs (N, D)``, and ``X_samples
@@ -182,16 +186,33 @@ def w_closed_form(X_samples, beta, Y_obs, s: Structure):
     Cholesky factor of ``K_Y(X^(r))`` (`gpdm.linalg.cholesky`), accumulated one sample at a time.
     """
     observed = s.observed_index()
+    Y_map = s.in_map(Y_obs, jnp.ones(Y_obs.shape[1]))[0]
 
     def add(total, X):
         L, _ = cholesky(map_gram(X[observed], beta))
-        B = jax.scipy.linalg.solve_triangular(L, Y_obs, lower=True)
+        B = jax.scipy.linalg.solve_triangular(L, Y_map, lower=True)
         return total + jnp.sum(B * B, axis=0), None
 
-    quad, _ = jax.lax.scan(add, jnp.zeros(Y_obs.shape[1]), X_samples)
+    quad, _ = jax.lax.scan(add, jnp.zeros(Y_map.shape[1]), X_samples)
     quad = quad / X_samples.shape[0]
     inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
-    return jnp.sqrt(Y_obs.shape[0] / (quad + inv_kappa2))
+    return jnp.sqrt(Y_map.shape[0] / (quad + inv_kappa2))
+
+
+def profiled_map_block(ln_beta, X_samples, alpha, beta, w, Y_obs, s: Structure, free_beta):
+    """``G(β) = min_W`` :func:`map_block`: the map block with W at its closed form for these β.
+
+    Its gradient is ``∂F/∂β`` at ``W*(β)`` (``∂F/∂W = 0`` there: the envelope theorem), so
+    ``W*`` enters as a constant. ``w`` gives the scales of the channels outside the map term.
+    """
+    full = beta.at[np.flatnonzero(free_beta)].set(jnp.exp(ln_beta))
+    w_star = s.with_map_w(w, w_closed_form(X_samples, full, Y_obs, s))
+    w_star = jax.lax.stop_gradient(w_star)
+    return map_block(ln_beta, X_samples, alpha, beta, w_star, Y_obs, s, free_beta)
+
+
+_map_block_vg = jax.jit(jax.value_and_grad(profiled_map_block), static_argnums=(6, 7))
+_dynamics_block_vg = jax.jit(jax.value_and_grad(dynamics_block), static_argnums=5)
 
 
 def _latent_objective(x, alpha, beta, w, Y_obs, s: Structure):
@@ -377,18 +398,15 @@ def m_step(
     free_alpha: bool,
     free_beta: tuple[bool, bool, bool],
     bounds: tuple[float, float],
-    n_w_steps: int,
-    n_opt_iter: int,
+    n_iter: int,
 ):
     """Minimise ``F`` over W, α and the free β on the samples ``X_samples (R, N, d)``.
 
-    ``n_w_steps`` rounds of (a) W in closed form (:func:`w_closed_form`), (b) ``n_opt_iter``
-    L-BFGS-B iterations on ``ln α`` and on the free ``ln β``, each in the box ``bounds``. ``F``
-    separates: α enters only the dynamics term, β and W only the map term, so (b) runs as two
-    searches, on :func:`dynamics_block` and on :func:`map_block`, each factorising only its own
-    kernel matrices. The W steps do not change the α search's objective, so once that search
-    has converged it is over; the rounds end early once one moves no ``w_k`` and no ``ln β_j``
-    by more than `INNER_TOLERANCE` (and the α search is over).
+    ``F`` separates: α enters only the dynamics term, β and W only the map term. So the
+    M-step is two L-BFGS-B searches of at most ``n_iter`` iterations each, in the box
+    ``bounds``: over ``ln α`` on :func:`dynamics_block`, and over the free ``ln β`` on
+    :func:`profiled_map_block`, ``F`` with W at its closed form for every β tried; then W is
+    that closed form at the new β (:func:`w_closed_form`).
 
     Returns:
         ``(α, β, w, F before, F after)``: the new Θ and ``F`` (:func:`mean_objective`) at the
@@ -398,50 +416,33 @@ def m_step(
     alpha, beta, w = (jnp.asarray(a, dtype=jnp.float64) for a in (alpha, beta, w))
     before = float(mean_objective(X_samples, alpha, beta, w, Y_obs, s))
     free = np.flatnonzero(free_beta)
-    alpha_done = not free_alpha or alpha.size == 0 or n_opt_iter == 0
-    map_done = False
-    for _ in range(n_w_steps):
-        if not map_done:
-            w_new = w_closed_form(X_samples, beta, Y_obs, s)
-            w_new = w_new if bool(jnp.all(jnp.isfinite(w_new))) else w
-            beta_new = beta
-            if free.size and n_opt_iter:
-                res = _lbfgs(
-                    partial(
-                        _map_block_vg,
-                        X_samples=X_samples,
-                        alpha=alpha,
-                        beta=beta,
-                        w=w_new,
-                        Y_obs=Y_obs,
-                        s=s,
-                        free_beta=tuple(free_beta),
-                    ),
-                    np.log(np.asarray(beta)[free]),
-                    n_opt_iter,
-                    bounds,
-                )
-                beta_new = beta.at[free].set(jnp.exp(res.x))
-            moved = max(jnp.max(jnp.abs(w_new - w)), jnp.max(jnp.abs(jnp.log(beta_new / beta))))
-            map_done = float(moved) < INNER_TOLERANCE
-            w, beta = w_new, beta_new
-        if not alpha_done:
-            res = _lbfgs(
-                partial(
-                    _dynamics_block_vg,
-                    X_samples=X_samples,
-                    beta=beta,
-                    w=w,
-                    Y_obs=Y_obs,
-                    s=s,
-                ),
-                np.log(np.asarray(alpha)),
-                n_opt_iter,
-                bounds,
-            )
-            alpha, alpha_done = jnp.exp(res.x), res.status == 0
-        if map_done and alpha_done:
-            break
+    if free.size and n_iter:
+        res = _lbfgs(
+            partial(
+                _map_block_vg,
+                X_samples=X_samples,
+                alpha=alpha,
+                beta=beta,
+                w=w,
+                Y_obs=Y_obs,
+                s=s,
+                free_beta=tuple(free_beta),
+            ),
+            np.log(np.asarray(beta)[free]),
+            n_iter,
+            bounds,
+        )
+        beta = beta.at[free].set(jnp.exp(res.x))
+    w_new = s.with_map_w(w, w_closed_form(X_samples, beta, Y_obs, s))
+    w = w_new if bool(jnp.all(jnp.isfinite(w_new))) else w
+    if free_alpha and alpha.size and n_iter:
+        res = _lbfgs(
+            partial(_dynamics_block_vg, X_samples=X_samples, beta=beta, w=w, Y_obs=Y_obs, s=s),
+            np.log(np.asarray(alpha)),
+            n_iter,
+            bounds,
+        )
+        alpha = jnp.exp(res.x)
     after = float(mean_objective(X_samples, alpha, beta, w, Y_obs, s))
     return (*(np.asarray(a, dtype=np.float64) for a in (alpha, beta, w)), before, after)
 
@@ -485,8 +486,7 @@ def estimate_hyperparameters(
     hyper_bounds: tuple[float, float] = (1e-6, 1e6),
     n_samples: int = 50,
     n_outer: int = 10,
-    n_w_steps: int = 10,
-    n_opt_iter: int = 10,
+    n_m_iter: int = 100,
     n_burnin: int = 10,
     n_leapfrog: int = 100,
     seed: int = 0,
@@ -505,8 +505,7 @@ def estimate_hyperparameters(
         hyper_bounds: the box every learned α and β stays in.
         n_samples: R, HMC samples per E-step.
         n_outer: the most outer (EM) iterations.
-        n_w_steps: J, closed-form W steps per M-step.
-        n_opt_iter: K, L-BFGS-B iterations on α, β after each W step.
+        n_m_iter: the most L-BFGS-B iterations of each M-step search (TPAMI's J·K).
         n_burnin: discarded HMC transitions at the start of each E-step.
         n_leapfrog: leapfrog steps per HMC trajectory.
         seed: the random seed; the same seed gives the same result.
@@ -583,8 +582,7 @@ def estimate_hyperparameters(
                 free_alpha=free_alpha,
                 free_beta=free_beta,
                 bounds=hyper_bounds,
-                n_w_steps=n_w_steps,
-                n_opt_iter=n_opt_iter,
+                n_iter=n_m_iter,
             )
             t2 = time.perf_counter()
             moves = (np.log(alpha_new / alpha), np.log(beta_new / beta), w_new - w)
