@@ -277,8 +277,7 @@ def fit_map(
             X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts, basis_j, rows)
             if s.priors is not None:
                 X = unit_scale(X, seen=X_obs_index)[0]
-            Y_map, _ = s.in_map(Yj, consts[2])
-            w_map = _w_closed_form(X[X_obs_index], beta, Y_map, inv_kappa2)
+            w_map = _w_closed_form(X[X_obs_index], beta, s.in_map(Yj), inv_kappa2)
             consts[2] = s.with_map_w(consts[2], w_map)
         budget = max_iter - len(history)
         if alternate:
@@ -357,7 +356,7 @@ def learn(
     Yc = centre(Ys, masks, mean)
     s = model_structure(settings, Yc, masks, settings.w_prior_variance)
     Y_all = np.concatenate(Yc)
-    Y_map = s.in_map(Y_all[observed], np.ones(D))[0]  # the observed poses' channels in the map
+    Y_map = s.in_map(Y_all[observed])  # the observed poses, of the channels in the map term
     spread = Y_map.std(axis=0)
     if s.w_prior_variance is None and np.any(spread <= 1e-12 * spread.max()):
         bad = np.flatnonzero(spread <= 1e-12 * spread.max()).tolist()

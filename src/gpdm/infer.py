@@ -202,9 +202,8 @@ def new_sequence_starts(
     p = state.predictor
     Y_obs = jnp.asarray(Yc if mask is None else Yc[~mask])
     X_train, Y_train = state.observed_frames()
-    Y_map, w_map = state.structure.in_map(Yc, state.w)  # the channels the map's likelihood counts
-    Y_train_map = state.structure.in_map(Y_train, state.w)[0]
-    X_seen = nearest_latents(Y_map, mask, Y_train_map, X_train, w_map)
+    in_map = state.structure.in_map  # the channels the map's likelihood counts
+    X_seen = nearest_latents(in_map(Yc), mask, in_map(Y_train), X_train, in_map(state.w))
     X_seen = minimize_points(
         lambda X: pose_misfit_value_and_grad(X, p, Y_obs), X_seen, max_iter=max_iter
     ).X

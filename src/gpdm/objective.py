@@ -111,13 +111,10 @@ class Structure:
             return np.arange(self.n_frames)
         return np.asarray(self.observed, dtype=int)
 
-    def in_map(self, Y: jnp.ndarray, w: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-        """``(Y[:, channels], w[channels])``: poses ``Y (n, D)`` and scales ``w (D,)`` of the
-        channels that enter the map term (all of them for ``channels=None``)."""
-        if self.channels is None:
-            return Y, w
-        index = np.asarray(self.channels, dtype=int)
-        return Y[:, index], w[index]
+    def in_map(self, a: jnp.ndarray) -> jnp.ndarray:
+        """``a[..., channels]``: the entries of the channels that enter the map term, for poses
+        ``(n, D)`` or scales ``(D,)`` (``a`` itself for ``channels=None``)."""
+        return a if self.channels is None else a[..., np.asarray(self.channels, dtype=int)]
 
     def with_map_w(self, w: jnp.ndarray, w_map: jnp.ndarray) -> jnp.ndarray:
         """``w (D,)`` with the scales of the channels in the map term replaced by ``w_map``;
@@ -280,7 +277,7 @@ def neg_log_posterior_parts(
         X, U_Y, U_X = unit_scale(X, U_Y, U_X, seen=seen)
         L_hyper = prior_nll(alpha, beta, s.priors)
     X_obs = X[s.observed_index()] if s.observed is not None else X
-    Y_map, w_map = s.in_map(Y_obs, w)
+    Y_map, w_map = s.in_map(Y_obs), s.in_map(w)
     L_map, jit_y = map_nll(X_obs, beta, w_map, Y_map, U_Y, s.sparse_method)
     L_w = w_prior(w_map, s.w_prior_variance)
     L_dyn, jit_x = dynamics_nll(X, alpha, s, U_X)

@@ -79,7 +79,7 @@ def model_structure(
     if resolved.method != "well_posed":
         return s
     priors = well_posed_priors(
-        [s.in_map(a, np.ones(a.shape[1]))[0] for a in Yc],
+        [s.in_map(a) for a in Yc],
         masks,
         kernel=s.kernel,
         latent_dim=settings.latent_dim,

@@ -186,7 +186,7 @@ def w_closed_form(X_samples, beta, Y_obs, s: Structure):
     Cholesky factor of ``K_Y(X^(r))`` (`gpdm.linalg.cholesky`), accumulated one sample at a time.
     """
     observed = s.observed_index()
-    Y_map = s.in_map(Y_obs, jnp.ones(Y_obs.shape[1]))[0]
+    Y_map = s.in_map(Y_obs)
 
     def add(total, X):
         L, _ = cholesky(map_gram(X[observed], beta))
