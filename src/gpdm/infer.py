@@ -65,10 +65,7 @@ def map_residual(K_cross: jnp.ndarray, p: Predictor, Y_obs: jnp.ndarray) -> jnp.
     """``(Ỹ - μ_Y) W`` on the channels in the map term (``p.channels``), ``(T, D_map)``, for
     centred poses ``Y_obs (T, D)`` and the cross kernel ``K_cross (T, N_obs)`` of their
     latent points with the training ones."""
-    if p.channels is None:
-        return (Y_obs - K_cross @ p.map.weights) * p.w
-    c = p.channels
-    return (Y_obs[:, c] - K_cross @ p.map.weights[:, c]) * p.w[c]
+    return (p.in_map(Y_obs) - K_cross @ p.in_map(p.map.weights)) * p.in_map(p.w)
 
 
 def new_sequence_nll(
@@ -102,14 +99,13 @@ def new_sequence_nll(
     X_obs = X_new if observed is None else X_new[np.asarray(observed)]
     if likelihood == "mean":
         misfit, jit_y = pose_misfit(X_obs, p, Y_obs)
-        n_values = Y_obs.size if p.channels is None else X_obs.shape[0] * p.channels.shape[0]
+        n_values = p.in_map(Y_obs).size
         L_map = p.beta[2] * misfit + 0.5 * n_values * jnp.log(2.0 * math.pi / p.beta[2])
     else:
         K_cross = map_cross(X_obs, p.map.inputs, p.beta)
         R = map_residual(K_cross, p, Y_obs)
         L_map, jit_y = conditional_nll(map_gram(X_obs, p.beta), K_cross, p.map.inverse, R)
-    w_map = p.w if p.channels is None else p.w[p.channels]
-    L_map = L_map + scale_jacobian(X_obs.shape[0], w_map)
+    L_map = L_map + scale_jacobian(X_obs.shape[0], p.in_map(p.w))
     L_dyn, jit_x = latent_prior(X_new, s.sequence(X_new.shape[0])), jnp.zeros(())
     if s.kernel is not None:
         pairs, jit_x = pairs_nll(p, s, X_new)

@@ -87,6 +87,10 @@ class Predictor(NamedTuple):
     alpha: jnp.ndarray
     channels: jnp.ndarray | None
 
+    def in_map(self, a: jnp.ndarray) -> jnp.ndarray:
+        """``a[..., channels]``, as `gpdm.objective.Structure.in_map` (``a`` for all)."""
+        return a if self.channels is None else a[..., self.channels]
+
 
 # ----------------------------------------------------------------- factorising once
 
