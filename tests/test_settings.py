@@ -118,3 +118,23 @@ def test_settings_round_trip_through_json():
     assert back == settings and back.fix_dynamics == (1.0, 2.0, 3.0, 4.0)
     with pytest.raises(gpdm.InputError, match="unknown setting"):
         Settings.from_json({**settings.to_json(), "extra": 1})
+
+
+@pytest.mark.parametrize(
+    "settings, omits",
+    [
+        ({}, True),  # the default learning, well_posed
+        ({"learning": "two_stage"}, True),
+        ({"learning": "map"}, False),
+        ({"learning": "balanced"}, False),
+        ({"learning": "fixed"}, False),
+        ({"learning": "map", "constant_channels": "omit"}, True),
+        ({"constant_channels": "keep"}, False),
+    ],
+)
+def test_constant_channels_follow_the_learning_and_files_without_them_kept_them(settings, omits):
+    s = Settings(**settings)
+    assert s.omits_constant == omits
+    assert Settings.from_json(s.to_json()).omits_constant == omits
+    old = {k: v for k, v in s.to_json().items() if k != "constant_channels"}
+    assert not Settings.from_json(old).omits_constant  # written before the setting existed
