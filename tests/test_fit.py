@@ -10,9 +10,9 @@ from reference import beta_to_paper, fitted_model, load
 from synthetic import loop_sequence
 
 import gpdm
-from gpdm.fit import _w_closed_form
 from gpdm.init import pca_latents
-from gpdm.objective import neg_log_posterior_parts
+from gpdm.kernels import DynamicsKernel
+from gpdm.objective import Structure, neg_log_posterior_parts, w_closed_form
 
 
 def _free_gradient(model):
@@ -83,7 +83,8 @@ def test_closed_form_w_step_matches_reference(reference_dir):
     Y, X = load(init / "Y.csv"), load(init / "X_init.csv")
     beta = beta_to_paper(load(init / "theta.csv"))
     with jax.enable_x64(True):
-        w = np.asarray(_w_closed_form(X, beta, Y, 1e-6))
+        s = Structure(lengths=(len(Y),), kernel=DynamicsKernel("linear+rbf"), w_prior_variance=1e6)
+        w = np.asarray(w_closed_form(X[None], beta, Y, s))
     np.testing.assert_allclose(w, load(init / "w_after_Wstep.csv"), rtol=1e-10)
 
 

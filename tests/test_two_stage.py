@@ -20,7 +20,7 @@ from synthetic import loop_sequence
 import gpdm
 from gpdm import two_stage
 from gpdm.kernels import DEFAULT_BETA, DynamicsKernel
-from gpdm.objective import Structure, neg_log_posterior_parts
+from gpdm.objective import Structure, neg_log_posterior_parts, w_closed_form
 from gpdm.runtime import compute
 
 N = 3
@@ -106,7 +106,7 @@ def test_closed_form_w_minimises_the_sample_average_objective():
     """Brent's line search along each ln w_k from w* stays at w*; every nearby w is worse."""
     rng = np.random.default_rng(1)
     X_samples = rng.standard_normal((CHAIN["n_samples"], N, 1))
-    w_star = np.asarray(compute(two_stage.w_closed_form)(X_samples, BETA, Y, S))
+    w_star = np.asarray(compute(w_closed_form)(X_samples, BETA, Y, S))
     for k in range(2):
 
         def along(t, k=k):
@@ -166,7 +166,7 @@ def test_profiled_map_block_is_the_minimum_over_w_and_its_gradient_is_exact():
 
     ln_b = np.log(BETA[1:]) + np.array([0.3, -0.2])
     beta = np.concatenate([[BETA[0]], np.exp(ln_b)])
-    w_star = np.asarray(compute(two_stage.w_closed_form)(X_samples, beta, Y, S))
+    w_star = np.asarray(compute(w_closed_form)(X_samples, beta, Y, S))
     value, grad = G(ln_b)
     assert value == pytest.approx(block(ln_b, w_star), rel=1e-13)
     for step in 1e-2 * rng.standard_normal((4, 2)):

@@ -33,9 +33,8 @@ import numpy as np
 
 from .errors import InputError
 from .init import gaps, interpolate_in_time, pca_latents, random_latents, span_basis
-from .kernels import map_gram
-from .linalg import CholeskyError, JitterWarning, logdet_inverse
-from .objective import Structure, dynamics_data, neg_log_posterior_parts
+from .linalg import CholeskyError, JitterWarning
+from .objective import Structure, dynamics_data, neg_log_posterior_parts, w_closed_form
 from .optimize import Evaluations, guarded, lbfgs
 from .priors import unit_scale
 from .progress import ProgressBar
@@ -151,14 +150,6 @@ def _packed(theta, alpha, beta, w, Y, basis, s: Structure, p: Packing):
 _value_and_grad = jax.jit(jax.value_and_grad(_packed, has_aux=True), static_argnums=(6, 7))
 
 
-@jax.jit
-def _w_closed_form(X_obs, beta, Y, inv_kappa2):
-    """``w_k = sqrt(N / (y_kᵀ K_Y⁻¹ y_k + 1/κ²))``: the minimiser of L over W."""
-    _, Kinv, _ = logdet_inverse(map_gram(X_obs, beta))
-    quad = jnp.sum(Y * (Kinv @ Y), axis=0)
-    return jnp.sqrt(Y.shape[0] / (quad + inv_kappa2))
-
-
 @dataclass
 class FitResult:
     """What :func:`fit_map` returns; all arrays are NumPy float64."""
@@ -269,7 +260,6 @@ def fit_map(
             "the objective is not finite at the initial point (the kernel matrices cannot be "
             "factorised there); check the initial latents and hyperparameters"
         )
-    inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
     X_obs_index = s.observed_index()
     alternate = w_update == "closed_form"
     while len(history) < max_iter and not stopped:
@@ -277,7 +267,7 @@ def fit_map(
             X, _, beta, _, _ = p.unpack(jnp.asarray(theta), *consts, basis_j, rows)
             if s.priors is not None:
                 X = unit_scale(X, seen=X_obs_index)[0]
-            w_map = _w_closed_form(X[X_obs_index], beta, s.in_map(Yj), inv_kappa2)
+            w_map = w_closed_form(X[None], beta, Yj, s)
             consts[2] = s.with_map_w(consts[2], w_map)
         budget = max_iter - len(history)
         if alternate:

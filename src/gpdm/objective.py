@@ -33,6 +33,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -41,7 +42,7 @@ import numpy as np
 from . import sparse
 from .errors import InputError
 from .kernels import DynamicsKernel, gemm_sq_dist, map_cross, map_gram
-from .linalg import JITTER_MAX, LN2PI, CholeskyError, JitterWarning, gaussian_nll
+from .linalg import JITTER_MAX, LN2PI, CholeskyError, JitterWarning, cholesky, gaussian_nll
 from .priors import Priors, prior_nll, unit_scale
 from .runtime import compute
 from .validate import (
@@ -241,6 +242,33 @@ def w_prior(w: jnp.ndarray, kappa2: float | None) -> jnp.ndarray:
     return D * (-math.log(2.0) + 0.5 * math.log(2 * math.pi * kappa2)) + jnp.sum(w * w) / (
         2 * kappa2
     )
+
+
+@partial(jax.jit, static_argnames="s")
+def w_closed_form(
+    X_samples: jnp.ndarray, beta: jnp.ndarray, Y_obs: jnp.ndarray, s: Structure
+) -> jnp.ndarray:
+    """``w_k = sqrt(N / (y_kᵀ K̄⁻¹ y_k + 1/κ²))``, ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, for the
+    channels in the map term (``s.channels``), shape ``(D_map,)``.
+
+    The exact minimiser of ``F`` over W (its W terms are ``Σ_k [½ w_k² y_kᵀ K̄⁻¹ y_k - N ln w_k
+    + w_k² / (2κ²)]``); ``N`` counts the observed frames, ``Y_obs (N, D)``, and ``X_samples
+    (R, N_all, d)`` (R = 1 for one X: `gpdm.fit`'s alternating W step). ``y_kᵀ K̄⁻¹ y_k`` is
+    the samples' average of ``‖L_r⁻¹ y_k‖²``, ``L_r`` the Cholesky factor of ``K_Y(X^(r))``
+    (`gpdm.linalg.cholesky`), accumulated one sample at a time.
+    """
+    observed = s.observed_index()
+    Y_map = s.in_map(Y_obs)
+
+    def add(total, X):
+        L, _ = cholesky(map_gram(X[observed], beta))
+        B = jax.scipy.linalg.solve_triangular(L, Y_map, lower=True)
+        return total + jnp.sum(B * B, axis=0), None
+
+    quad, _ = jax.lax.scan(add, jnp.zeros(Y_map.shape[1]), X_samples)
+    quad = quad / X_samples.shape[0]
+    inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
+    return jnp.sqrt(Y_map.shape[0] / (quad + inv_kappa2))
 
 
 def neg_log_posterior_parts(

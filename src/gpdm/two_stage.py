@@ -55,7 +55,8 @@ outer iteration, never a half-updated one, and its message says what happened.
 
 :func:`estimate_hyperparameters`, :func:`e_step` and :func:`m_step` run under
 `gpdm.runtime.compute` (float64, one BLAS thread); the jitted pieces they use
-(:func:`mean_objective`, :func:`w_closed_form`, the block objectives) expect float64 inputs,
+(:func:`mean_objective`, the block objectives,
+`gpdm.objective.w_closed_form`) expect float64 inputs,
 i.e. a caller inside ``compute`` or with JAX's 64-bit mode on.
 """
 
@@ -72,9 +73,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .kernels import map_gram
-from .linalg import CholeskyError, cholesky
-from .objective import Structure, neg_log_posterior_parts
+from .linalg import CholeskyError
+from .objective import Structure, neg_log_posterior_parts, w_closed_form
 from .optimize import Evaluations, guarded, lbfgs
 from .runtime import compute
 
@@ -173,30 +173,6 @@ def dynamics_block(ln_alpha, X_samples, beta, w, Y_obs, s: Structure):
         Y_obs,
         s,
     )
-
-
-@partial(jax.jit, static_argnums=3)
-def w_closed_form(X_samples, beta, Y_obs, s: Structure):
-    """``w_k = sqrt(N / (y_kᵀ K̄⁻¹ y_k + 1/κ²))``, ``K̄⁻¹ = (1/R) Σ_r K_Y(X^(r))⁻¹``, for the
-    channels in the map term (``s.channels``), shape ``(D_map,)``.
-
-    The exact minimiser of ``F`` over W (its W terms are ``Σ_k [½ w_k² y_kᵀ K̄⁻¹ y_k - N ln w_k
-    + w_k² / (2κ²)]``); ``N`` counts the observed frames, ``Y_obs (N, D)``, and ``X_samples
-    (R, N_all, d)``. ``y_kᵀ K̄⁻¹ y_k`` is the samples' average of ``‖L_r⁻¹ y_k‖²``, ``L_r`` the
-    Cholesky factor of ``K_Y(X^(r))`` (`gpdm.linalg.cholesky`), accumulated one sample at a time.
-    """
-    observed = s.observed_index()
-    Y_map = s.in_map(Y_obs)
-
-    def add(total, X):
-        L, _ = cholesky(map_gram(X[observed], beta))
-        B = jax.scipy.linalg.solve_triangular(L, Y_map, lower=True)
-        return total + jnp.sum(B * B, axis=0), None
-
-    quad, _ = jax.lax.scan(add, jnp.zeros(Y_map.shape[1]), X_samples)
-    quad = quad / X_samples.shape[0]
-    inv_kappa2 = 0.0 if s.w_prior_variance is None else 1.0 / s.w_prior_variance
-    return jnp.sqrt(Y_map.shape[0] / (quad + inv_kappa2))
 
 
 def profiled_map_block(ln_beta, X_samples, alpha, beta, w, Y_obs, s: Structure, free_beta):
@@ -406,7 +382,7 @@ def m_step(
     M-step is two L-BFGS-B searches of at most ``n_iter`` iterations each, in the box
     ``bounds``: over ``ln α`` on :func:`dynamics_block`, and over the free ``ln β`` on
     :func:`profiled_map_block`, ``F`` with W at its closed form for every β tried; then W is
-    that closed form at the new β (:func:`w_closed_form`).
+    that closed form at the new β (`gpdm.objective.w_closed_form`).
 
     Returns:
         ``(α, β, w, F before, F after)``: the new Θ and ``F`` (:func:`mean_objective`) at the
