@@ -18,8 +18,11 @@ to poses (`GPDM.reconstruct`) and, over the last 500 poses:
 Distances are Euclidean over all channels, in data units. Each row also says whether the fit
 converged, whether a learned hyperparameter ended at the box, its seconds and iterations.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/generation.py [--walks 07_01,35_01]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/generation.py [--walks walks|runs|07_01,35_01]
         [--learnings map,balanced,fixed,default] [--max-iter N]
+
+``--walks runs`` measures the ten run/jog trials of subject 35 (35_17-35_26, the CMU index's
+"run/jog"), periodic motions that no setting of the default was chosen on: a held-out check.
 
 Baselines of the same measure, on the training motion itself: ``repeat`` (the last pose held:
 motion 0) and ``loop`` (the training frames replayed from the start: near 0, motion 1 but
@@ -48,6 +51,8 @@ WALKS = (
     *("07_01", "07_02", "07_05", "07_09", "07_10", "07_11", "12_01", "12_02", "16_15"),
     *(f"35_{i:02d}" for i in range(1, 17)),
 )
+#: the run/jog trials of ../shared (subject 35), held out from every choice of the default
+RUNS = tuple(f"35_{i}" for i in range(17, 27))
 N_STEPS, TAIL = 1000, 500
 
 
@@ -104,7 +109,9 @@ def baselines(trial: str) -> dict[str, dict[str, float]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--walks", default=",".join(WALKS))
+    parser.add_argument(
+        "--walks", default="walks", help="'walks', 'runs' or trials separated by commas"
+    )
     parser.add_argument("--learnings", default=",".join((*LEARNINGS, "default")))
     parser.add_argument("--max-iter", type=int, default=None, help="default: the setting's")
     args = parser.parse_args()
@@ -112,7 +119,7 @@ def main() -> None:
     print("| walk | frames | " + " | ".join(learnings) + " | repeat | loop |")
     print("|---|---|" + "---|" * (len(learnings) + 2))
     totals = dict.fromkeys(learnings, 0)
-    walks = args.walks.split(",")
+    walks = {"walks": WALKS, "runs": RUNS}.get(args.walks) or args.walks.split(",")
     for trial in walks:
         cells, frames = [], 0
         for learning in learnings:
