@@ -39,7 +39,7 @@ from .optimize import Evaluations, guarded, lbfgs
 from .priors import unit_scale
 from .progress import ProgressBar
 from .settings import Settings
-from .state import FitInfo, FittedState, frozen, model_structure
+from .state import FitInfo, FittedState, constant_mask, frozen, model_structure
 from .validate import as_sequences, check_choice, check_frames
 
 
@@ -347,9 +347,9 @@ def learn(
     s = model_structure(settings, Yc, masks, settings.w_prior_variance)
     Y_all = np.concatenate(Yc)
     Y_map = s.in_map(Y_all[observed])  # the observed poses, of the channels in the map term
-    spread = Y_map.std(axis=0)
-    if s.w_prior_variance is None and np.any(spread <= 1e-12 * spread.max()):
-        bad = np.flatnonzero(spread <= 1e-12 * spread.max()).tolist()
+    constant = constant_mask(Y_map)
+    if s.w_prior_variance is None and constant.any():
+        bad = np.flatnonzero(constant).tolist()
         raise InputError(
             f"Y: channels {bad} are constant; without a prior on w (w_prior_variance=None) "
             "their scale w_k grows without bound. Drop them, set w_prior_variance or "

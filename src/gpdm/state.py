@@ -39,18 +39,25 @@ def w_prior_in_data_units(kappa2: float | None, scale: float) -> float | None:
     return None if kappa2 is None else kappa2 / scale**2
 
 
+def constant_mask(Y_obs: np.ndarray) -> np.ndarray:
+    """Which channels of observed poses ``Y_obs (N, D)`` are constant: standard deviation at
+    most ``1e-12`` times the largest, shape ``(D,)``."""
+    spread = Y_obs.std(axis=0)
+    return spread <= 1e-12 * spread.max()
+
+
 def moving_channels(Yc: Sequence[np.ndarray], masks: Sequence[np.ndarray] | None):
     """The channels of sequences ``Yc`` (``(T_i, D)``) that are not constant on the observed
-    frames (standard deviation above ``1e-12`` times the largest), as a tuple of indices, or
-    None when every channel moves. A constant channel's data term in the map is zero, so it
-    carries nothing about the latents or the kernel; left in, its share of ``D/2 ln|K_Y|``
-    only rewards a smaller ``K_Y`` (less map noise)."""
-    Y = np.concatenate(Yc if masks is None else [a[~m] for a, m in zip(Yc, masks)])
-    spread = Y.std(axis=0)
-    moving = spread > 1e-12 * spread.max()
-    if not moving.any():
+    frames (`constant_mask`), as a tuple of indices, or None when every channel moves. A
+    constant channel's data term in the map is zero, so it carries nothing about the latents
+    or the kernel; left in, its share of ``D/2 ln|K_Y|`` only rewards a smaller ``K_Y`` (less
+    map noise)."""
+    constant = constant_mask(
+        np.concatenate(Yc if masks is None else [a[~m] for a, m in zip(Yc, masks)])
+    )
+    if constant.all():
         raise InputError("Y: every channel is constant; there is nothing to learn")
-    return None if moving.all() else tuple(int(k) for k in np.flatnonzero(moving))
+    return None if not constant.any() else tuple(int(k) for k in np.flatnonzero(~constant))
 
 
 def model_structure(
