@@ -10,10 +10,11 @@ import pytest
 from PIL import Image
 
 import gpdm
-from gpdm import progress
+from gpdm import progress, report
 from gpdm.cli import load_file, main
 from gpdm.progress import ProgressBar
 from gpdm.report import snr_and_length_scales
+from gpdm.scores import frame_steps
 
 FRAMES = 30
 
@@ -436,6 +437,42 @@ def test_generate_mean_prediction_to_bvh_reads_back(work, capsys):
     X = saved.model.simulate(saved.model.X_[0][-1], 12)
     expected = saved.encoder.inverse_transform(saved.model.reconstruct(X)[0])
     np.testing.assert_allclose(motion.positions(), expected.positions(), atol=1e-6)
+
+
+def test_generate_reports_how_its_last_half_moves(work, capsys):
+    path = work / "checked.npy"
+    status, out, err = _run(capsys, "generate", work / "w.gpdm", "--steps", "40", "-o", path)
+    assert status == 0, err
+    summary, warning = report.generation_check(
+        load_file(work / "w.gpdm").model, np.load(path)[-20:]
+    )
+    assert f"40 generated frames (mean); {summary}" in out
+    assert summary.startswith("over the last 20 frames: pace ")
+    assert (warning is None) == ("warning" not in err)
+
+
+def test_generation_check_names_what_went_wrong_and_what_to_try(work):
+    model = load_file(work / "w.gpdm").model
+    (R,) = [model.reconstruct(X)[0] for X in model.X_]
+    summary, warning = report.generation_check(model, R)  # the model's own motion
+    assert "pace 1.00 of the training motion's, 0.00 of its steps" in summary and warning is None
+    cases = {
+        "comes to rest": np.repeat(R[:1], 10, axis=0),
+        "speeds up": R[::3],
+        "drifts away from the training motion": R + 1e3 * np.abs(R).max(),
+    }
+    for fault, generated in cases.items():
+        _, warning = report.generation_check(model, generated)
+        faults = warning.split(" (")[0]
+        assert faults == f"the generated motion {fault}", warning
+        assert "gpdm fit --learning fixed" in warning and "--start" in warning
+    slow = np.cumsum(np.repeat(np.diff(R, axis=0)[:1] * 0.5, 10, axis=0), axis=0) + R[0]
+    assert 0.05 < np.mean(frame_steps(slow)) / np.mean(frame_steps(R)) < 0.75
+    _, warning = report.generation_check(model, slow)
+    assert warning.startswith("the generated motion slows down")
+    fixed = gpdm.GPDM(learning="fixed", max_iter=2).fit(R)
+    _, warning = report.generation_check(fixed, np.repeat(R[:1], 10, axis=0))
+    assert "refit with the default learning" in warning and "--learning fixed" not in warning
 
 
 def test_generate_to_csv_npy_and_amc(work, capsys):

@@ -60,6 +60,18 @@ def test_generation_measure_of_the_training_motion_and_of_a_frozen_pose(Y):
     )
 
 
+def test_generation_measure_takes_steps_within_each_training_sequence(Y):
+    """Against a list of sequences the frame-to-frame distances are taken within each; the
+    jump from one sequence's end to the next one's start is not a step."""
+    far = Y + 1e3
+    two = scores.near_and_motion(Y, [Y, far])
+    steps = np.concatenate([scores.frame_steps(Y), scores.frame_steps(far)])
+    assert two["motion"] == pytest.approx(np.mean(scores.frame_steps(Y)) / np.mean(steps))
+    assert two["near"] == 0
+    joined = scores.near_and_motion(Y, np.concatenate([Y, far]))  # one sequence: the jump counts
+    assert joined["motion"] < 0.5 * two["motion"]
+
+
 def test_fill_positions_follow_tpami_table_2():
     # 50 frames with 31 missing: starts 4..15 (0-based), TPAMI's k = 5..16
     assert scores.fill_positions(50, 31) == list(range(4, 16))

@@ -670,19 +670,42 @@ def _generate(args: argparse.Namespace) -> int:
         _room(path, args.steps, saved, "--steps")
     x_start = start_state(model.X_[0], args.start, model.order)
     terms = dict(n_steps="--steps", X_init="--steps", X="--steps", n_samples="--samples")
+    keep = min(report.CHECKED_FRAMES, max(args.steps // 2, 2))
+    tails: list[list[np.ndarray]] = [[] for _ in paths]
     with _in_option_terms(**terms):
         trajectories = generate_latents(
             model, x_start, args.steps, args.method, args.samples, args.seed
         )
         outputs = [
-            Output(path, args.steps, (model.reconstruct(X)[0] for X in chunks))
-            for path, chunks in zip(paths, trajectories, strict=True)
+            Output(path, args.steps, _keeping_tail(model, chunks, keep, tail))
+            for path, chunks, tail in zip(paths, trajectories, tails, strict=True)
         ]
         files.write_outputs(outputs, saved.encoder, saved.channels)
-    for path in paths:
+    for path, (tail,) in zip(paths, tails, strict=True):
+        summary, warning = _check(model, tail)
         written = ", ".join(map(str, files.motion_files(path)))
-        print(f"wrote {written}: {args.steps} generated frames ({args.method})")
+        print(f"wrote {written}: {args.steps} generated frames ({args.method}){summary}")
+        if warning:
+            warnings.warn(f"{path}: {warning}", stacklevel=1)
     return 0
+
+
+def _check(model, tail: np.ndarray) -> tuple[str, str | None]:
+    """``("; " + summary, warning)`` of `gpdm.report.generation_check` for generated poses
+    ``tail``; ``("", None)`` for a single frame, which has no pace."""
+    if len(tail) < 2:
+        return "", None
+    summary, warning = report.generation_check(model, tail)
+    return f"; {summary}", warning
+
+
+def _keeping_tail(model, chunks: Iterable[np.ndarray], keep: int, tail: list) -> Iterator:
+    """The poses of latent ``chunks`` (the map's mean), one array per chunk; their last
+    ``keep`` rows (at most) are left as ``tail[0]`` (for `gpdm.report.generation_check`)."""
+    for X in chunks:
+        P = model.reconstruct(X)[0]
+        tail[:] = [np.vstack([*tail, P])[-keep:]]
+        yield P
 
 
 # ----------------------------------------------------------------- forecast, fill
@@ -899,6 +922,7 @@ def _demo(args: argparse.Namespace) -> int:
     print(report.fit_summary(model, [Y], seconds))
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)
+    summary, warning = _check(model, Y_new[-min(report.CHECKED_FRAMES, len(Y_new) // 2) :])
     generated = encoder.inverse_transform(Y_new)
 
     save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})
@@ -912,12 +936,14 @@ def _demo(args: argparse.Namespace) -> int:
         f"wrote into {out}/:\n"
         f"  {paths['walk.gpdm'].name:<14} the learned model (gpdm info {paths['walk.gpdm']})\n"
         f"  {paths['generated.bvh'].name:<14} {len(Y)} frames of new motion from the model's "
-        "mean dynamics (opens in Blender)\n"
+        f"mean dynamics (opens in Blender){summary}\n"
         f"  {paths['walk.gif'].name:<14} stick figures: the training motion (blue) beside the "
         "generated one (red)\n"
         f"  {paths['latent.png'].name:<14} the 3-D latent space: training trajectory (blue, "
         "arrows give time) and the generated one (red)"
     )
+    if warning:
+        warnings.warn(f"{paths['generated.bvh']}: {warning}", stacklevel=1)
     return 0
 
 

@@ -1,4 +1,5 @@
-"""Text reports of models: the fit summary and ``gpdm info``'s hyperparameter table."""
+"""Text reports of models: the fit summary, the check of generated motion and ``gpdm info``'s
+hyperparameter table."""
 
 from __future__ import annotations
 
@@ -8,6 +9,13 @@ import numpy as np
 
 from .kernels import DynamicsKernel
 from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
+from .scores import near_and_motion
+
+#: the generated frames `generation_check` looks at: the last half, at most this many (issue
+#: 11's measure looks at the last 500 of 1000)
+CHECKED_FRAMES = 500
+#: a pace below this is motion come to rest (`generation_check`)
+AT_REST = 0.05
 
 
 def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
@@ -21,6 +29,56 @@ def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
         f"channels in {seconds:.1f} s: {model.n_iter_} iterations, objective {first:.2f} -> "
         f"{model.value_:.2f} ({status})"
     )
+
+
+def generation_check(model, generated: np.ndarray) -> tuple[str, str | None]:
+    """How generated poses ``generated (n, D)`` (data units, the last `CHECKED_FRAMES` or
+    fewer of a generation) move against the training motion: ``(summary, warning)``.
+
+    The reference is the model's own reconstruction of its training sequences (the map's
+    mean at their latents), not the raw poses: a smooth map leaves out the capture's
+    frame-level jitter, which is much of a raw frame-to-frame distance
+    (docs/default-learning.md). ``pace`` is the generated mean frame-to-frame distance over
+    the reconstruction's, ``near`` the median distance to the nearest reconstructed frame
+    over its median frame-to-frame distance (`gpdm.scores.near_and_motion`). ``warning`` is
+    None when ``near <= 2`` and ``3/4 <= pace <= 4/3`` (issue 11's "good"), else what went
+    wrong and what to try.
+    """
+    reference = [model.reconstruct(X)[0] for X in model.X_]
+    figures = near_and_motion(generated, reference)
+    pace, near = figures["motion"], figures["near"]
+    summary = (
+        f"over the last {len(generated)} frames: pace {pace:.2f} of the training motion's, "
+        f"{near:.2f} of its steps from it"
+    )
+    faults = []
+    if pace < AT_REST:
+        faults.append("comes to rest")
+    elif pace < 0.75:
+        faults.append("slows down")
+    elif pace > 4 / 3:
+        faults.append("speeds up")
+    if near > 2:
+        faults.append("drifts away from the training motion")
+    if not faults:
+        return summary, None
+    method = model.state_.settings.method
+    if method == "fixed":
+        refit = ", or refit with the default learning, which keeps to the data on some motions"
+        refit += " where fixed α does not"
+    elif (model.dynamics, model.order) == ("linear+rbf", 1):
+        refit = ", or refit with `gpdm fit --learning fixed` (TPAMI's fixed dynamics), which"
+        refit += f" keeps to the data on some motions where {method!r} does not"
+    else:
+        refit = ""
+    warning = (
+        f"the generated motion {' and '.join(faults)} ({summary}; against the training "
+        "motion as the model reconstructs it, motion that keeps to the data moves at "
+        "0.75-1.33 of its pace within 2 of its steps). From this start the learned dynamics' "
+        f"mean leads off the data: try another start (`gpdm generate --start`){refit} "
+        "(docs/default-learning.md)"
+    )
+    return summary, warning
 
 
 BETA_NAMES = ("scale", "inverse width", "noise precision")

@@ -121,13 +121,19 @@ def frame_steps(P: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(P, axis=0), axis=1)
 
 
-def near_and_motion(generated: np.ndarray, Y: np.ndarray) -> dict[str, float]:
+def near_and_motion(
+    generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray]
+) -> dict[str, float]:
     """``near``, ``motion`` and ``generation`` (module docstring) of poses ``generated (n, D)``
-    against training poses ``Y (T, D)``."""
-    sq = np.sum(generated**2, 1)[:, None] - 2 * generated @ Y.T + np.sum(Y**2, 1)[None]
+    against training poses ``Y (T, D)``, or a list of training sequences (their frame-to-frame
+    distances taken within each, none across the joins)."""
+    sequences = [np.asarray(y) for y in Y] if isinstance(Y, list | tuple) else [np.asarray(Y)]
+    poses = np.concatenate(sequences)
+    steps = np.concatenate([frame_steps(y) for y in sequences])
+    sq = np.sum(generated**2, 1)[:, None] - 2 * generated @ poses.T + np.sum(poses**2, 1)[None]
     nearest = np.sqrt(np.maximum(sq, 0.0)).min(axis=1)
-    near = float(np.median(nearest) / np.median(frame_steps(Y)))
-    motion = float(np.mean(frame_steps(generated)) / np.mean(frame_steps(Y)))
+    near = float(np.median(nearest) / np.median(steps))
+    motion = float(np.mean(frame_steps(generated)) / np.mean(steps))
     spread = abs(math.log(max(motion, FROZEN))) / math.log(4 / 3)
     return {"near": near, "motion": motion, "generation": max(near / 2, spread)}
 
@@ -140,7 +146,11 @@ def mean_generation(model, x_start: np.ndarray, n_steps: int = 1000, tail: int =
 
 
 def generation_measure(
-    model, Y: np.ndarray, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500
+    model,
+    Y: np.ndarray | Sequence[np.ndarray],
+    x_start: np.ndarray,
+    n_steps: int = 1000,
+    tail: int = 500,
 ) -> dict[str, float]:
-    """`near_and_motion` of `mean_generation` against poses ``Y``."""
+    """`near_and_motion` of `mean_generation` against poses ``Y`` (one array or a list)."""
     return near_and_motion(mean_generation(model, x_start, n_steps, tail), Y)

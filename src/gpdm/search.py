@@ -232,8 +232,7 @@ def _scores(model: GPDM, split: Split, scoring: Scoring) -> dict[str, float]:
             errors = [fill_error(model.fill_missing, S, gap) for S in split.held_out]
             out[name] = float(np.mean(errors))
         elif name == "generation":
-            reference = np.concatenate(split.train)
-            runs = [generation_measure(model, reference, X[-model.order :]) for X in model.X_]
+            runs = [generation_measure(model, split.train, X[-model.order :]) for X in model.X_]
             out.update({k: float(np.mean([r[k] for r in runs])) for k in runs[0]})
         else:
             out[name] = float(score(model, list(split.held_out)))
