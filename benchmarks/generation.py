@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 import gpdm
-from gpdm.scores import frame_steps, mean_generation, near_and_motion
+from gpdm.scores import mean_generation, near_and_motion, reconstructed_training
 from gpdm.settings import LEARNINGS
 
 CMU = Path(
@@ -88,10 +88,9 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
         model = gpdm.GPDM(**settings).fit(Y)
     seconds = time.perf_counter() - start
     generated = mean_generation(model, model.X_[0][-1], N_STEPS, TAIL)
-    own = frame_steps(model.reconstruct(model.X_[0])[0]).mean()
     return {
         **near_and_motion(generated, Y),
-        "own": float(frame_steps(generated).mean() / own),
+        "own": near_and_motion(generated, reconstructed_training(model))["motion"],
         "converged": bool(model.converged_),
         "at_box": at_box(model),
         "seconds": seconds,

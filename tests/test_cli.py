@@ -10,11 +10,10 @@ import pytest
 from PIL import Image
 
 import gpdm
-from gpdm import progress, report
+from gpdm import progress, report, scores
 from gpdm.cli import load_file, main
 from gpdm.progress import ProgressBar
 from gpdm.report import snr_and_length_scales
-from gpdm.scores import frame_steps
 
 FRAMES = 30
 
@@ -439,39 +438,60 @@ def test_generate_mean_prediction_to_bvh_reads_back(work, capsys):
     np.testing.assert_allclose(motion.positions(), expected.positions(), atol=1e-6)
 
 
-def test_generate_reports_how_its_last_half_moves(work, capsys):
+def test_generate_reports_how_its_last_half_moves(work, capsys, monkeypatch):
+    monkeypatch.setattr(gpdm.cli, "CHUNK_STEPS", 7)  # the kept tail spans several chunks
     path = work / "checked.npy"
     status, out, err = _run(capsys, "generate", work / "w.gpdm", "--steps", "40", "-o", path)
     assert status == 0, err
-    summary, warning = report.generation_check(
-        load_file(work / "w.gpdm").model, np.load(path)[-20:]
-    )
+    model = load_file(work / "w.gpdm").model
+    reference = scores.reconstructed_training(model)
+    summary, warning = report.generation_check(model, reference, np.load(path)[-20:])
     assert f"40 generated frames (mean); {summary}" in out
     assert summary.startswith("over the last 20 frames: pace ")
-    assert (warning is None) == ("warning" not in err)
+    assert (warning is None) == (f"{path}: the generated motion" not in err)
+    status, out, _ = _run(capsys, "generate", work / "w.gpdm", "--steps", "19", "-o", path)
+    assert status == 0 and out.strip().endswith("19 generated frames (mean)")  # too few to tell
+
+
+def test_checked_frames_are_the_last_half_within_bounds():
+    assert [report.checked_frames(n) for n in (2, 19, 20, 41, 999, 1000, 10**6)] == [
+        0,
+        0,
+        10,
+        20,
+        499,
+        500,
+        500,
+    ]
 
 
 def test_generation_check_names_what_went_wrong_and_what_to_try(work):
     model = load_file(work / "w.gpdm").model
-    (R,) = [model.reconstruct(X)[0] for X in model.X_]
-    summary, warning = report.generation_check(model, R)  # the model's own motion
+    reference = scores.reconstructed_training(model)
+    (R,) = reference
+    summary, warning = report.generation_check(model, reference, R)  # the model's own motion
     assert "pace 1.00 of the training motion's, 0.00 of its steps" in summary and warning is None
     cases = {
         "comes to rest": np.repeat(R[:1], 10, axis=0),
         "speeds up": R[::3],
         "drifts away from the training motion": R + 1e3 * np.abs(R).max(),
+        "cannot be measured against the training motion": np.where(R > R.mean(), np.nan, R),
     }
     for fault, generated in cases.items():
-        _, warning = report.generation_check(model, generated)
+        _, warning = report.generation_check(model, reference, generated)
         faults = warning.split(" (")[0]
         assert faults == f"the generated motion {fault}", warning
         assert "gpdm fit --learning fixed" in warning and "--start" in warning
+        assert "the learned dynamics' mean leads off the data" in warning
     slow = np.cumsum(np.repeat(np.diff(R, axis=0)[:1] * 0.5, 10, axis=0), axis=0) + R[0]
-    assert 0.05 < np.mean(frame_steps(slow)) / np.mean(frame_steps(R)) < 0.75
-    _, warning = report.generation_check(model, slow)
+    assert 0.05 < np.mean(scores.frame_steps(slow)) / np.mean(scores.frame_steps(R)) < 0.75
+    _, warning = report.generation_check(model, reference, slow, "hmc")
     assert warning.startswith("the generated motion slows down")
+    assert "the trajectory goes off the data" in warning
     fixed = gpdm.GPDM(learning="fixed", max_iter=2).fit(R)
-    _, warning = report.generation_check(fixed, np.repeat(R[:1], 10, axis=0))
+    _, warning = report.generation_check(
+        fixed, scores.reconstructed_training(fixed), np.repeat(R[:1], 10, axis=0)
+    )
     assert "refit with the default learning" in warning and "--learning fixed" not in warning
 
 
@@ -784,6 +804,7 @@ def test_demo_runs_offline_and_writes_its_files(tmp_path, capsys, monkeypatch):
         assert str(out_dir / name) in out or name in out
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(names)
     assert load_file(out_dir / "walk.gpdm").model.n_iter_ == 15
+    assert "opens in Blender); over the last 20 frames: pace " in out
     assert _motion_frames(out_dir / "generated.bvh") == 40
     with Image.open(out_dir / "walk.gif") as gif:
         assert gif.n_frames == 20 and gif.size == (480, 272)

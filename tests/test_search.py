@@ -67,7 +67,7 @@ def test_generation_measure_takes_steps_within_each_training_sequence(Y):
     two = scores.near_and_motion(Y, [Y, far])
     steps = np.concatenate([scores.frame_steps(Y), scores.frame_steps(far)])
     assert two["motion"] == pytest.approx(np.mean(scores.frame_steps(Y)) / np.mean(steps))
-    assert two["near"] == 0
+    assert two["near"] == pytest.approx(0.0, abs=1e-9)
     joined = scores.near_and_motion(Y, np.concatenate([Y, far]))  # one sequence: the jump counts
     assert joined["motion"] < 0.5 * two["motion"]
 

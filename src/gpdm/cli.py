@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import files, report
+from . import files, report, scores
 from .atomic import atomic_paths
 from .errors import InputError
 from .files import Output, Source
@@ -670,19 +670,17 @@ def _generate(args: argparse.Namespace) -> int:
         _room(path, args.steps, saved, "--steps")
     x_start = start_state(model.X_[0], args.start, model.order)
     terms = dict(n_steps="--steps", X_init="--steps", X="--steps", n_samples="--samples")
-    keep = min(report.CHECKED_FRAMES, max(args.steps // 2, 2))
-    tails: list[list[np.ndarray]] = [[] for _ in paths]
+    keep = report.checked_frames(args.steps)
     with _in_option_terms(**terms):
         trajectories = generate_latents(
             model, x_start, args.steps, args.method, args.samples, args.seed
         )
-        outputs = [
-            Output(path, args.steps, _keeping_tail(model, chunks, keep, tail))
-            for path, chunks, tail in zip(paths, trajectories, tails, strict=True)
-        ]
+        posed = [_PosesKeepingTail(model, chunks, keep) for chunks in trajectories]
+        outputs = [Output(path, args.steps, p) for path, p in zip(paths, posed, strict=True)]
         files.write_outputs(outputs, saved.encoder, saved.channels)
-    for path, (tail,) in zip(paths, tails, strict=True):
-        summary, warning = _check(model, tail)
+    reference = scores.reconstructed_training(model) if keep else []
+    for path, p in zip(paths, posed, strict=True):
+        summary, warning = _generation_check(model, reference, p.tail, args.method)
         written = ", ".join(map(str, files.motion_files(path)))
         print(f"wrote {written}: {args.steps} generated frames ({args.method}){summary}")
         if warning:
@@ -690,22 +688,31 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check(model, tail: np.ndarray) -> tuple[str, str | None]:
+class _PosesKeepingTail:
+    """The poses (the map's mean) of latent ``chunks``, one array per chunk, as they are
+    iterated; afterwards ``tail`` holds their last ``keep`` rows ``(≤ keep, D)`` (a copy, so
+    no chunk stays alive), for `gpdm.report.generation_check`."""
+
+    def __init__(self, model, chunks: Iterable[np.ndarray], keep: int) -> None:
+        self.model, self.chunks, self.keep = model, chunks, keep
+        self.tail = np.empty((0, 0))
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        for X in self.chunks:
+            P = self.model.reconstruct(X)[0]
+            if self.keep:
+                kept = self.tail.reshape(-1, P.shape[1])
+                self.tail = np.vstack([kept, P[-self.keep :]])[-self.keep :].copy()
+            yield P
+
+
+def _generation_check(model, reference, tail: np.ndarray, method: str) -> tuple[str, str | None]:
     """``("; " + summary, warning)`` of `gpdm.report.generation_check` for generated poses
-    ``tail``; ``("", None)`` for a single frame, which has no pace."""
-    if len(tail) < 2:
+    ``tail``; ``("", None)`` when there are too few to check (`gpdm.report.checked_frames`)."""
+    if len(tail) == 0:
         return "", None
-    summary, warning = report.generation_check(model, tail)
+    summary, warning = report.generation_check(model, reference, tail, method)
     return f"; {summary}", warning
-
-
-def _keeping_tail(model, chunks: Iterable[np.ndarray], keep: int, tail: list) -> Iterator:
-    """The poses of latent ``chunks`` (the map's mean), one array per chunk; their last
-    ``keep`` rows (at most) are left as ``tail[0]`` (for `gpdm.report.generation_check`)."""
-    for X in chunks:
-        P = model.reconstruct(X)[0]
-        tail[:] = [np.vstack([*tail, P])[-keep:]]
-        yield P
 
 
 # ----------------------------------------------------------------- forecast, fill
@@ -922,7 +929,9 @@ def _demo(args: argparse.Namespace) -> int:
     print(report.fit_summary(model, [Y], seconds))
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)
-    summary, warning = _check(model, Y_new[-min(report.CHECKED_FRAMES, len(Y_new) // 2) :])
+    keep = report.checked_frames(len(Y_new))
+    reference = scores.reconstructed_training(model) if keep else []
+    summary, warning = _generation_check(model, reference, Y_new[len(Y_new) - keep :], "mean")
     generated = encoder.inverse_transform(Y_new)
 
     save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})

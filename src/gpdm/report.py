@@ -12,8 +12,8 @@ from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
 from .scores import near_and_motion
 
 #: the generated frames `generation_check` looks at: the last half, at most this many (issue
-#: 11's measure looks at the last 500 of 1000)
-CHECKED_FRAMES = 500
+#: 11's measure looks at the last 500 of 1000), and no check below `MIN_CHECKED` of them
+CHECKED_FRAMES, MIN_CHECKED = 500, 10
 #: a pace below this is motion come to rest (`generation_check`)
 AT_REST = 0.05
 
@@ -31,51 +31,66 @@ def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
     )
 
 
-def generation_check(model, generated: np.ndarray) -> tuple[str, str | None]:
-    """How generated poses ``generated (n, D)`` (data units, the last `CHECKED_FRAMES` or
-    fewer of a generation) move against the training motion: ``(summary, warning)``.
+def checked_frames(n_frames: int) -> int:
+    """How many of ``n_frames`` generated frames `generation_check` looks at: the last half,
+    at most `CHECKED_FRAMES`; 0 (no check) when that is under `MIN_CHECKED`."""
+    n = min(CHECKED_FRAMES, n_frames // 2)
+    return n if n >= MIN_CHECKED else 0
 
-    The reference is the model's own reconstruction of its training sequences (the map's
-    mean at their latents), not the raw poses: a smooth map leaves out the capture's
-    frame-level jitter, which is much of a raw frame-to-frame distance
-    (docs/default-learning.md). ``pace`` is the generated mean frame-to-frame distance over
-    the reconstruction's, ``near`` the median distance to the nearest reconstructed frame
-    over its median frame-to-frame distance (`gpdm.scores.near_and_motion`). ``warning`` is
-    None when ``near <= 2`` and ``3/4 <= pace <= 4/3`` (issue 11's "good"), else what went
-    wrong and what to try.
+
+def generation_check(
+    model, reference: list[np.ndarray], generated: np.ndarray, method: str = "mean"
+) -> tuple[str, str | None]:
+    """How generated poses ``generated (n, D)`` (data units: the last `checked_frames` of a
+    generation by ``method``, ``"mean"``, ``"optimize"`` or ``"hmc"``) move against
+    ``reference``, the model's reconstruction of its training sequences
+    (`gpdm.scores.reconstructed_training`): ``(summary, warning)``.
+
+    The reconstruction (the map's mean at the training latents), not the raw poses: a smooth
+    map leaves out the capture's frame-level jitter, which is much of a raw frame-to-frame
+    distance (docs/default-learning.md). ``pace`` is the generated mean frame-to-frame
+    distance over the reconstruction's, ``near`` the median distance to the nearest
+    reconstructed frame over its median frame-to-frame distance
+    (`gpdm.scores.near_and_motion`; ``pace`` is the ``own`` of `benchmarks/generation.py`).
+    ``warning`` is None when ``near <= 2`` and ``3/4 <= pace <= 4/3`` (issue 11's thresholds,
+    here against the reconstruction), else what went wrong and what to try.
     """
-    reference = [model.reconstruct(X)[0] for X in model.X_]
-    figures = near_and_motion(generated, reference)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        figures = near_and_motion(generated, reference)
     pace, near = figures["motion"], figures["near"]
     summary = (
         f"over the last {len(generated)} frames: pace {pace:.2f} of the training motion's, "
         f"{near:.2f} of its steps from it"
     )
-    faults = []
-    if pace < AT_REST:
-        faults.append("comes to rest")
-    elif pace < 0.75:
-        faults.append("slows down")
-    elif pace > 4 / 3:
-        faults.append("speeds up")
-    if near > 2:
-        faults.append("drifts away from the training motion")
+    if not (math.isfinite(pace) and math.isfinite(near)):
+        faults = ["cannot be measured against the training motion"]
+    else:
+        faults = [
+            *(["comes to rest"] if pace < AT_REST else []),
+            *(["slows down"] if AT_REST <= pace < 0.75 else []),
+            *(["speeds up"] if pace > 4 / 3 else []),
+            *(["drifts away from the training motion"] if near > 2 else []),
+        ]
     if not faults:
         return summary, None
-    method = model.state_.settings.method
-    if method == "fixed":
+    learning = model.state_.settings.method
+    if learning == "fixed":
         refit = ", or refit with the default learning, which keeps to the data on some motions"
         refit += " where fixed α does not"
-    elif (model.dynamics, model.order) == ("linear+rbf", 1):
+    elif learning == "well_posed" and (model.dynamics, model.order) == ("linear+rbf", 1):
         refit = ", or refit with `gpdm fit --learning fixed` (TPAMI's fixed dynamics), which"
-        refit += f" keeps to the data on some motions where {method!r} does not"
+        refit += " keeps to the data on some motions where the default does not"
+    elif learning in ("map", "balanced"):
+        refit = ", or refit with the default learning, which keeps to the data on more of the"
+        refit += f" walks measured than {learning!r}"
     else:
         refit = ""
+    what = "the learned dynamics' mean leads" if method == "mean" else "the trajectory goes"
     warning = (
         f"the generated motion {' and '.join(faults)} ({summary}; against the training "
         "motion as the model reconstructs it, motion that keeps to the data moves at "
-        "0.75-1.33 of its pace within 2 of its steps). From this start the learned dynamics' "
-        f"mean leads off the data: try another start (`gpdm generate --start`){refit} "
+        f"0.75-1.33 of its pace within 2 of its steps). From this start {what} off the "
+        f"data: try another start (`gpdm generate --start`){refit} "
         "(docs/default-learning.md)"
     )
     return summary, warning

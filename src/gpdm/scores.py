@@ -30,6 +30,7 @@ import numpy as np
 
 from .errors import InputError
 from .linalg import JitterWarning
+from .validate import as_sequences
 
 #: the scores `gpdm.search` knows by name
 SCORES = ("forecast", "fill", "generation")
@@ -121,21 +122,42 @@ def frame_steps(P: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(P, axis=0), axis=1)
 
 
+#: entries of the generated-by-training distance matrix `near_and_motion` holds at a time
+DISTANCE_BLOCK = 1 << 22
+
+
+def nearest_distances(P: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """The distance ``(n,)`` of each pose of ``P (n, D)`` to its nearest pose of ``Y (T, D)``,
+    in blocks of rows that hold at most `DISTANCE_BLOCK` distances at a time."""
+    rows = max(1, DISTANCE_BLOCK // len(Y))
+    y2 = np.sum(Y**2, axis=1)
+    out = []
+    for a in range(0, len(P), rows):
+        B = P[a : a + rows]
+        sq = np.sum(B**2, axis=1)[:, None] - 2 * B @ Y.T + y2[None]
+        out.append(np.sqrt(np.maximum(sq, 0.0)).min(axis=1))
+    return np.concatenate(out)
+
+
 def near_and_motion(
     generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray]
 ) -> dict[str, float]:
     """``near``, ``motion`` and ``generation`` (module docstring) of poses ``generated (n, D)``
     against training poses ``Y (T, D)``, or a list of training sequences (their frame-to-frame
     distances taken within each, none across the joins)."""
-    sequences = [np.asarray(y) for y in Y] if isinstance(Y, list | tuple) else [np.asarray(Y)]
-    poses = np.concatenate(sequences)
+    sequences = as_sequences(Y, "Y", finite=False)
     steps = np.concatenate([frame_steps(y) for y in sequences])
-    sq = np.sum(generated**2, 1)[:, None] - 2 * generated @ poses.T + np.sum(poses**2, 1)[None]
-    nearest = np.sqrt(np.maximum(sq, 0.0)).min(axis=1)
+    nearest = nearest_distances(np.asarray(generated), np.concatenate(sequences))
     near = float(np.median(nearest) / np.median(steps))
     motion = float(np.mean(frame_steps(generated)) / np.mean(steps))
     spread = abs(math.log(max(motion, FROZEN))) / math.log(4 / 3)
     return {"near": near, "motion": motion, "generation": max(near / 2, spread)}
+
+
+def reconstructed_training(model) -> list[np.ndarray]:
+    """The map's mean at each training sequence's latents, ``(T_i, D)`` each: the model's own
+    reconstruction of its training motion (the reference of ``own``)."""
+    return [np.asarray(model.reconstruct(X)[0]) for X in model.X_]
 
 
 def mean_generation(model, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500) -> np.ndarray:
