@@ -1,5 +1,4 @@
-"""Text reports of models: the fit summary, the check of generated motion and ``gpdm info``'s
-hyperparameter table."""
+"""Text reports: a fit's summary, a generated motion's check, ``gpdm info``'s tables."""
 
 from __future__ import annotations
 
