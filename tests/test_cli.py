@@ -482,12 +482,12 @@ def test_generation_check_names_what_went_wrong_and_what_to_try(work):
         faults = warning.split(" (")[0]
         assert faults == f"the generated motion {fault}", warning
         assert "gpdm fit --learning fixed" in warning and "--start" in warning
-        assert "the learned dynamics' mean leads off the data" in warning
+        assert "the learned dynamics' mean leads away from the training motion" in warning
     slow = np.cumsum(np.repeat(np.diff(R, axis=0)[:1] * 0.5, 10, axis=0), axis=0) + R[0]
     assert 0.05 < np.mean(scores.frame_steps(slow)) / np.mean(scores.frame_steps(R)) < 0.75
     _, warning = report.generation_check(model, reference, slow, "hmc")
     assert warning.startswith("the generated motion slows down")
-    assert "the trajectory goes off the data" in warning
+    assert "the trajectory goes away from the training motion" in warning
     fixed = gpdm.GPDM(learning="fixed", max_iter=2).fit(R)
     _, warning = report.generation_check(
         fixed, scores.reconstructed_training(fixed), np.repeat(R[:1], 10, axis=0)

@@ -88,8 +88,8 @@ def generation_check(
     warning = (
         f"the generated motion {' and '.join(faults)} ({summary}; against the training "
         "motion as the model reconstructs it, motion that keeps to the data moves at "
-        f"0.75-1.33 of its pace within 2 of its steps). From this start {what} off the "
-        f"data: try another start (`gpdm generate --start`){refit} "
+        f"0.75-1.33 of its pace within 2 of its steps). From this start {what} away from the "
+        f"training motion: try another start (`gpdm generate --start`){refit} "
         "(docs/default-learning.md)"
     )
     return summary, warning
