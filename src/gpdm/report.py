@@ -8,7 +8,7 @@ import numpy as np
 
 from .kernels import DynamicsKernel
 from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
-from .scores import near_and_motion
+from .scores import MOTION_GOOD, NEAR_GOOD, near_and_motion
 
 #: the generated frames `generation_check` looks at: the last half, at most this many (issue
 #: 11's measure looks at the last 500 of 1000), and no check below `MIN_CHECKED` of them
@@ -51,8 +51,9 @@ def generation_check(
     distance over the reconstruction's, ``near`` the median distance to the nearest
     reconstructed frame over its median frame-to-frame distance
     (`gpdm.scores.near_and_motion`; ``pace`` is the ``own`` of `benchmarks/generation.py`).
-    ``warning`` is None when ``near <= 2`` and ``3/4 <= pace <= 4/3`` (issue 11's thresholds,
-    here against the reconstruction), else what went wrong and what to try.
+    ``warning`` is None when ``near`` and ``pace`` are within issue 11's thresholds
+    (`gpdm.scores.NEAR_GOOD`, `gpdm.scores.MOTION_GOOD`; here against the reconstruction),
+    else what went wrong and what to try.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         figures = near_and_motion(generated, reference)
@@ -66,9 +67,9 @@ def generation_check(
     else:
         faults = [
             *(["comes to rest"] if pace < AT_REST else []),
-            *(["slows down"] if AT_REST <= pace < 0.75 else []),
-            *(["speeds up"] if pace > 4 / 3 else []),
-            *(["drifts away from the training motion"] if near > 2 else []),
+            *(["slows down"] if AT_REST <= pace < 1 / MOTION_GOOD else []),
+            *(["speeds up"] if pace > MOTION_GOOD else []),
+            *(["drifts away from the training motion"] if near > NEAR_GOOD else []),
         ]
     if not faults:
         return summary, None
@@ -88,7 +89,8 @@ def generation_check(
     warning = (
         f"the generated motion {' and '.join(faults)} ({summary}; against the training "
         "motion as the model reconstructs it, motion that keeps to the data moves at "
-        f"0.75-1.33 of its pace within 2 of its steps). From this start {what} away from the "
+        f"{1 / MOTION_GOOD:.2f}-{MOTION_GOOD:.2f} of its pace within {NEAR_GOOD:g} of its "
+        f"steps). From this start {what} away from the "
         f"training motion: try another start (`gpdm generate --start`){refit} "
         "(docs/default-learning.md)"
     )

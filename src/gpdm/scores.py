@@ -40,6 +40,9 @@ FILL_MARGIN = 4
 FILL_POSITIONS = 12
 #: the ``motion`` below which a generation is frozen (`near_and_motion`)
 FROZEN = 1e-6
+#: issue 11's "good" generation: ``near`` at most `NEAR_GOOD`, ``motion`` within
+#: ``[1/MOTION_GOOD, MOTION_GOOD]`` (`near_and_motion`'s ``generation`` is then at most 1)
+NEAR_GOOD, MOTION_GOOD = 2.0, 4 / 3
 
 
 def frame_errors(predicted: np.ndarray, actual: np.ndarray) -> np.ndarray:
@@ -150,8 +153,8 @@ def near_and_motion(
     nearest = nearest_distances(np.asarray(generated), np.concatenate(sequences))
     near = float(np.median(nearest) / np.median(steps))
     motion = float(np.mean(frame_steps(generated)) / np.mean(steps))
-    spread = abs(math.log(max(motion, FROZEN))) / math.log(4 / 3)
-    return {"near": near, "motion": motion, "generation": max(near / 2, spread)}
+    spread = abs(math.log(max(motion, FROZEN))) / math.log(MOTION_GOOD)
+    return {"near": near, "motion": motion, "generation": max(near / NEAR_GOOD, spread)}
 
 
 def reconstructed_training(model) -> list[np.ndarray]:
