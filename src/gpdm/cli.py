@@ -678,9 +678,8 @@ def _generate(args: argparse.Namespace) -> int:
         posed = [_PosesKeepingTail(model, chunks, keep) for chunks in trajectories]
         outputs = [Output(path, args.steps, p) for path, p in zip(paths, posed, strict=True)]
         files.write_outputs(outputs, saved.encoder, saved.channels)
-    reference = scores.reconstructed_training(model) if keep else []
-    for path, p in zip(paths, posed, strict=True):
-        summary, warning = _generation_check(model, reference, p.tail, args.method)
+    checks = _generation_checks(model, [p.tail for p in posed], args.method)
+    for path, (summary, warning) in zip(paths, checks, strict=True):
         written = ", ".join(map(str, files.motion_files(path)))
         print(f"wrote {written}: {args.steps} generated frames ({args.method}){summary}")
         if warning:
@@ -706,13 +705,19 @@ class _PosesKeepingTail:
             yield P
 
 
-def _generation_check(model, reference, tail: np.ndarray, method: str) -> tuple[str, str | None]:
-    """``("; " + summary, warning)`` of `gpdm.report.generation_check` for generated poses
-    ``tail``; ``("", None)`` when there are too few to check (`gpdm.report.checked_frames`)."""
-    if len(tail) == 0:
-        return "", None
-    summary, warning = report.generation_check(model, reference, tail, method)
-    return f"; {summary}", warning
+def _generation_checks(model, tails: list[np.ndarray], method: str) -> list[tuple[str, str | None]]:
+    """``("; " + summary, warning)`` of `gpdm.report.generation_check` for each array of
+    generated poses in ``tails`` (the training reconstruction built once, if needed);
+    ``("", None)`` for an empty one, too short to check (`gpdm.report.checked_frames`)."""
+    reference = scores.reconstructed_training(model) if any(len(t) for t in tails) else []
+    out = []
+    for tail in tails:
+        if len(tail) == 0:
+            out.append(("", None))
+        else:
+            summary, warning = report.generation_check(model, reference, tail, method)
+            out.append((f"; {summary}", warning))
+    return out
 
 
 # ----------------------------------------------------------------- forecast, fill
@@ -930,8 +935,7 @@ def _demo(args: argparse.Namespace) -> int:
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)
     keep = report.checked_frames(len(Y_new))
-    reference = scores.reconstructed_training(model) if keep else []
-    summary, warning = _generation_check(model, reference, Y_new[len(Y_new) - keep :], "mean")
+    [(summary, warning)] = _generation_checks(model, [Y_new[len(Y_new) - keep :]], "mean")
     generated = encoder.inverse_transform(Y_new)
 
     save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})
