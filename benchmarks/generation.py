@@ -40,7 +40,13 @@ from pathlib import Path
 import numpy as np
 
 import gpdm
-from gpdm.scores import mean_generation, near_and_motion, reconstructed_training
+from gpdm.scores import (
+    MOTION_GOOD,
+    NEAR_GOOD,
+    mean_generation,
+    near_and_motion,
+    reconstructed_training,
+)
 from gpdm.settings import LEARNINGS
 
 CMU = Path(
@@ -64,7 +70,7 @@ def load_walk(trial: str) -> np.ndarray:
 
 
 def good(m: dict[str, float]) -> bool:
-    return m["near"] <= 2 and 0.75 <= m["motion"] <= 1.33
+    return m["near"] <= NEAR_GOOD and 1 / MOTION_GOOD <= m["motion"] <= MOTION_GOOD
 
 
 def at_box(model: gpdm.GPDM) -> list[str]:
