@@ -187,8 +187,8 @@ def test_units_do_not_matter(learning):
 
 # the fill's latent search on the 60-iteration fixed-α model ends 1e-4 apart for poses 1e-11
 # apart (measured), so there the filled frames can only agree to that
-@pytest.mark.parametrize(("learning", "fill_rtol"), [("well_posed", 1e-7), ("fixed", 1e-3)])
-def test_constant_channels_left_out_change_nothing(learning, fill_rtol):
+@pytest.mark.parametrize(("learning", "fill_tol"), [("well_posed", 1e-7), ("fixed", 1e-3)])
+def test_constant_channels_left_out_change_nothing(learning, fill_tol):
     """With ``constant_channels="omit"`` a fit of Y with constant channels inserted is the fit
     of Y: the same latents, hyperparameters, scales of the moving channels, objective value,
     reconstruction and filled frames, and the constant channels are predicted as their value.
@@ -214,7 +214,10 @@ def test_constant_channels_left_out_change_nothing(learning, fill_rtol):
     np.testing.assert_allclose(poses[:, moving], plain.reconstruct(plain.X_[0])[0], rtol=1e-6)
     np.testing.assert_array_equal(poses[:, [1, 5, 6]], np.broadcast_to([3.5, -2.0, 0.0], (30, 3)))
     filled = padded.fill_missing(Y_c, missing)
-    np.testing.assert_allclose(filled[:, moving], plain.fill_missing(Y, missing), rtol=fill_rtol)
+    # the fill infers new latents by L-BFGS from the two fits, which agree to 1e-6; under fixed
+    # α its ill-conditioned optimum moves by more, so the fill is compared in the data's scale
+    atol = fill_tol * np.abs(Y).max()
+    np.testing.assert_allclose(filled[:, moving], plain.fill_missing(Y, missing), rtol=0, atol=atol)
     kept = fit(Y_c, "keep")
     assert kept.state_.structure.channels is None
     assert abs(np.log(kept.beta_[2] / plain.beta_[2])) > 0.01
