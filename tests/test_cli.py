@@ -495,6 +495,35 @@ def test_generation_check_names_what_went_wrong_and_what_to_try(work):
     assert "refit with the default learning" in warning and "--learning fixed" not in warning
 
 
+def test_generation_check_says_where_the_training_motion_rests(work):
+    """Coming to rest near the data where the training motion itself moves slowly (a golf
+    swing ends standing) is said to be what the motion does there, not blamed on the
+    dynamics; resting far off, or where the training motion moves, gets the usual warning."""
+    model = load_file(work / "w.gpdm").model
+    (R,) = scores.reconstructed_training(model)
+    steps = scores.frame_steps(R)
+    assert report.local_pace(R, 20) == pytest.approx(np.mean(steps[15:25]) / np.mean(steps))
+    assert report.local_pace(R, 0) == report.local_pace(R, 3)  # the first 10 steps
+    assert report.local_pace(R, len(R) - 1) == pytest.approx(np.mean(steps[-10:]) / np.mean(steps))
+    still_end = np.vstack([R[:-10], np.repeat(R[-11:-10], 10, axis=0)])  # its last 10 frames held
+    rest = np.repeat(still_end[-1:], 10, axis=0)
+    away = R + 1e3 * np.abs(R).max()
+    _, warning = report.generation_check(model, [away, still_end], rest)
+    assert warning.startswith("the generated motion comes to rest")
+    t = len(R) - 11  # the first of the held frames
+    there = report.local_pace(still_end, t)
+    assert there < 1 / scores.MOTION_GOOD  # half the steps around it are still
+    expected = f"It ends near frame {t} of training sequence 2, where the training motion"
+    assert f"{expected} itself moves at {there:.2f} of its pace" in warning
+    assert "--learning fixed" not in warning and "--start" in warning
+    for reference, generated in [
+        ([still_end], rest + 1e3 * np.abs(R).max()),  # at rest, but far off
+        ([R], np.repeat(R[-1:], 10, axis=0)),  # where the training motion keeps moving
+    ]:
+        _, warning = report.generation_check(model, reference, generated)
+        assert "It ends near frame" not in warning and "--learning fixed" in warning
+
+
 def test_generate_to_csv_npy_and_amc(work, capsys):
     for model, name in [("w", "new.csv"), ("w", "new.npy"), ("amc", "new.amc")]:
         status, _, err = _run(

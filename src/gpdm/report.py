@@ -37,6 +37,15 @@ def checked_frames(n_frames: int) -> int:
     return n if n >= MIN_CHECKED else 0
 
 
+def local_pace(R: np.ndarray, t: int) -> float:
+    """The mean frame-to-frame distance of poses ``R (T, D)`` over the `MIN_CHECKED` steps
+    around frame ``t`` (fewer at the ends), over that of all of them: how fast a training motion
+    moves there (a golf swing: about a third of its pace at its ends, where it stands)."""
+    steps = np.linalg.norm(np.diff(R, axis=0), axis=1)
+    low = min(max(t - MIN_CHECKED // 2, 0), max(len(steps) - MIN_CHECKED, 0))
+    return float(np.mean(steps[low : low + MIN_CHECKED]) / np.mean(steps))
+
+
 def generation_check(
     model, reference: list[np.ndarray], generated: np.ndarray, method: str = "mean"
 ) -> tuple[str, str | None]:
@@ -53,7 +62,10 @@ def generation_check(
     (`gpdm.scores.near_and_motion`; ``pace`` is the ``own`` of `benchmarks/generation.py`).
     ``warning`` is None when ``near`` and ``pace`` are within issue 11's thresholds
     (`gpdm.scores.NEAR_GOOD`, `gpdm.scores.MOTION_GOOD`; here against the reconstruction),
-    else what went wrong and what to try.
+    else what went wrong and what to try. A motion that comes to rest or slows near the data,
+    where the training motion itself moves slowly (`local_pace` at the reconstructed frame
+    nearest its last pose under ``1/MOTION_GOOD``: the end of a motion that does not repeat),
+    is said to do what the training motion does there rather than blamed on the dynamics.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         figures = near_and_motion(generated, reference)
@@ -73,6 +85,23 @@ def generation_check(
         ]
     if not faults:
         return summary, None
+    limits = (
+        f"against the training motion as the model reconstructs it, motion that keeps to the "
+        f"data moves at {1 / MOTION_GOOD:.2f}-{MOTION_GOOD:.2f} of its pace within "
+        f"{NEAR_GOOD:g} of its steps"
+    )
+    if pace < 1 / MOTION_GOOD and near <= NEAR_GOOD:
+        j, t = _nearest_frame(reference, generated[-1])
+        with np.errstate(divide="ignore", invalid="ignore"):  # nan: not said
+            there = local_pace(reference[j], t)
+        if there < 1 / MOTION_GOOD:
+            return summary, (
+                f"the generated motion {' and '.join(faults)} ({summary}; {limits}). It ends "
+                f"near frame {t} of training sequence {j + 1}, where the training motion itself "
+                f"moves at {there:.2f} of its pace (a motion that does not repeat, such as a "
+                "swing, ends at rest): for more of it, start from an earlier frame (`gpdm "
+                "generate --start`)"
+            )
     learning = model.state_.settings.method
     if learning == "fixed":
         refit = ", or refit with the default learning, which keeps to the data on some motions"
@@ -87,14 +116,18 @@ def generation_check(
         refit = ""
     what = "the learned dynamics' mean leads" if method == "mean" else "the trajectory goes"
     warning = (
-        f"the generated motion {' and '.join(faults)} ({summary}; against the training "
-        "motion as the model reconstructs it, motion that keeps to the data moves at "
-        f"{1 / MOTION_GOOD:.2f}-{MOTION_GOOD:.2f} of its pace within {NEAR_GOOD:g} of its "
-        f"steps). From this start {what} away from the "
-        f"training motion: try another start (`gpdm generate --start`){refit} "
-        "(docs/default-learning.md)"
+        f"the generated motion {' and '.join(faults)} ({summary}; {limits}). From this start "
+        f"{what} away from the training motion: try another start (`gpdm generate --start`)"
+        f"{refit} (docs/default-learning.md)"
     )
     return summary, warning
+
+
+def _nearest_frame(reference: list[np.ndarray], pose: np.ndarray) -> tuple[int, int]:
+    """``(j, t)``: the frame ``t`` of ``reference[j]`` nearest ``pose (D,)``."""
+    distances = [np.sum((R - pose) ** 2, axis=1) for R in reference]
+    j = int(np.argmin([d.min() for d in distances]))
+    return j, int(np.argmin(distances[j]))
 
 
 BETA_NAMES = ("scale", "inverse width", "noise precision")
