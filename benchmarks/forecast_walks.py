@@ -2,8 +2,10 @@
 
 For each walk (one CMU trial at 60 Hz, ``nips62``, as `generation.py` loads it) learn
 ``GPDM()`` from the first 130 frames; from each of the next 20 frames t forecast the pose 8
-frames ahead from the 10 frames ending at t (`GPDM.forecast`: mean-prediction, or
-``--optimize``) — the protocol of `experiments/forecast_default.py`, which runs it on 07_01.
+frames ahead from the 10 frames ending at t (`GPDM.forecast` as it forecasts by default, the
+map's mean averaged over sampled latent paths, and by mean-prediction, ``samples=0``; or,
+with ``--optimize``, the mean-prediction optimised) — the protocol of
+`experiments/forecast_default.py`, which runs it on 07_01.
 Error: RMS over those frames of the per-frame Euclidean error over all channels (data units).
 Baselines from the same frames: the nearest-training-frame lookup (the training frame nearest
 the current pose, and the one 8 after it) and repeating the current pose.
@@ -36,14 +38,16 @@ def run(trial: str, optimize: bool) -> dict[str, float]:
     Y = load_walk(trial)
     starts = list(range(N_TRAIN, min(len(Y) - AHEAD, N_TRAIN + N_STARTS)))
     model = gpdm.GPDM().fit(Y[:N_TRAIN])
-    errors = []
+    ways = {"gpdm": {"optimize": True} if optimize else {}, "mean": {"samples": 0}}
+    errors = {way: [] for way in ways}
     for t in starts:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", gpdm.JitterWarning)
-            guess = model.forecast(Y[t - WINDOW + 1 : t + 1], AHEAD, optimize=optimize)[-1]
-        errors.append(frame_errors(guess, Y[t + AHEAD]))
+        for way, options in ways.items():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", gpdm.JitterWarning)
+                guess = model.forecast(Y[t - WINDOW + 1 : t + 1], AHEAD, **options)[-1]
+            errors[way].append(frame_errors(guess, Y[t + AHEAD]))
     return {
-        "gpdm": rms(errors),
+        **{way: rms(e) for way, e in errors.items()},
         "lookup": lookup(Y[:N_TRAIN], Y, starts),
         "repeat": rms(frame_errors(Y[starts], Y[np.add(starts, AHEAD)])),
     }
@@ -55,19 +59,20 @@ def main() -> None:
     parser.add_argument("--optimize", action="store_true", help="optimise each forecast (§3.2)")
     args = parser.parse_args()
     begin = time.perf_counter()
-    print("| walk | GPDM() | lookup | repeat |\n|---|---|---|---|")
+    first = "GPDM(), optimised" if args.optimize else "GPDM()"
+    print(f"| walk | {first} | mean-prediction | lookup | repeat |\n|---|---|---|---|---|")
     rows = {}
     for trial in args.walks.split(","):
         rows[trial] = r = run(trial, args.optimize)
         best = min(r, key=r.get)
         cells = [f"**{v:.2f}**" if k == best else f"{v:.2f}" for k, v in r.items()]
         print(f"| {trial} | " + " | ".join(cells) + " |", flush=True)
-    mean = {k: np.mean([r[k] for r in rows.values()]) for k in ("gpdm", "lookup", "repeat")}
-    print(f"| average | {mean['gpdm']:.2f} | {mean['lookup']:.2f} | {mean['repeat']:.2f} |")
-    wins = sum(r["gpdm"] < r["lookup"] for r in rows.values())
+    mean = {k: np.mean([r[k] for r in rows.values()]) for k in rows[trial]}
+    print("| average | " + " | ".join(f"{v:.2f}" for v in mean.values()) + " |")
+    wins = {way: sum(r[way] < r["lookup"] for r in rows.values()) for way in ("gpdm", "mean")}
     print(
-        f"\nGPDM() below the lookup on {wins} of {len(rows)} walks; "
-        f"{time.perf_counter() - begin:.0f} s"
+        f"\n{first} below the lookup on {wins['gpdm']} of {len(rows)} walks, mean-prediction "
+        f"on {wins['mean']}; {time.perf_counter() - begin:.0f} s"
     )
 
 

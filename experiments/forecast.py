@@ -11,7 +11,9 @@ For every test frame t = 130 ... 149 (all frames whose target t + 8 exists, targ
    window contains training frames, which is allowed (they were observed).
 2. **mean-prediction**: ``model.simulate`` 8 steps from the window's last latent point;
    **optimisation**: that prediction optimised by ``model.optimize_trajectory`` with the
-   window's latents as the fixed history (this is ``model.forecast(window, 8, optimize=...)``).
+   window's latents as the fixed history (this is ``model.forecast(window, 8, samples=0)`` and
+   ``model.forecast(window, 8, optimize=True)``; the library's default forecast averages over
+   sampled paths instead, `experiments/forecast_default.py`).
 3. the 8th predicted latent point is mapped to a pose (``model.reconstruct``).
 
 Error: the Euclidean norm of the predicted pose's error over the 62 channels (degrees for
@@ -71,7 +73,7 @@ def forecasts(model, Y, starts, window, infer_iter, likelihood):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", gpdm.JitterWarning)
             history = model.infer_latents(observed, **given)
-            mean.append(model.forecast(observed, AHEAD, **given)[-1])
+            mean.append(model.forecast(observed, AHEAD, samples=0, **given)[-1])
             opt.append(model.forecast(observed, AHEAD, optimize=True, **given)[-1])
         fit.append(common.rms(common.frame_errors(model.reconstruct(history)[0], observed)))
     return np.array(mean), np.array(opt), common.rms(fit)

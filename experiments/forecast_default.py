@@ -4,8 +4,10 @@ The protocol of `experiments/forecast.py` (CMU 07_01 at 60 Hz, ``nips62``; learn
 0-129; from each test frame t = 130-149 forecast the pose 8 frames ahead from the 10 frames
 ending at t; RMS over the test frames of the per-frame Euclidean error), with
 ``GPDM(learning=L)`` and nothing else set: first-order linear+RBF dynamics, d = 3, the default
-``max_iter``; each forecast mean-predicted and, as the paper's second row, that prediction
-optimised (``model.forecast(window, 8, optimize=True)``). Beside it, from the same frames:
+``max_iter``; each forecast as the library makes it by default (the map's mean averaged over
+256 latent paths drawn from the dynamics, ``model.forecast(window, 8)``), mean-predicted as
+the paper does (``samples=0``) and, as the paper's second row, that prediction optimised
+(``model.forecast(window, 8, optimize=True)``). Beside it, from the same frames:
 repeating the current pose and the nearest-training-frame lookup (`selection.lookup`), and
 the best setting of the per-kernel table in ``docs/results.md`` when the default learning was
 asked for (TPAMI's fixed α, mean-prediction, 25.78).
@@ -60,17 +62,20 @@ def main(argv=None) -> None:
         "asked": ASKED,
         "learnings": {k: v for k, v in kept.items() if k not in chosen},
     }
-    print("| learning | mean-prediction | optimisation | fit s | iterations | converged |")
-    print("|---|---|---|---|---|---|")
+    columns = ("averaged", "mean-prediction", "optimisation", "fit s", "iterations", "converged")
+    print(f"| learning | {' | '.join(columns)} |")
+    print("|---|---|---|---|---|---|---|")
     for learning in chosen:
         start = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", gpdm.JitterWarning)
             model = gpdm.GPDM(learning=learning).fit(Y[:N_TRAIN])
         seconds = time.perf_counter() - start
-        error = forecast_error(model, Y, starts, AHEAD, WINDOW)
+        averaged = forecast_error(model, Y, starts, AHEAD, WINDOW)
+        error = forecast_error(model, Y, starts, AHEAD, WINDOW, samples=0)
         optimised = forecast_error(model, Y, starts, AHEAD, WINDOW, optimize=True)
         numbers["learnings"][learning] = {
+            "averaged": averaged,
             "forecast": error,
             "optimised": optimised,
             "seconds": seconds,
@@ -79,12 +84,12 @@ def main(argv=None) -> None:
         }
         mark = " (default)" if learning == DEFAULT_LEARNING else ""
         print(
-            f"| {learning}{mark} | {error:.2f} | {optimised:.2f} | {seconds:.0f} | "
-            f"{model.n_iter_} | {model.converged_} |",
+            f"| {learning}{mark} | {averaged:.2f} | {error:.2f} | {optimised:.2f} | "
+            f"{seconds:.0f} | {model.n_iter_} | {model.converged_} |",
             flush=True,
         )
-    print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | | |")
-    print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | | |")
+    print(f"| repeat the current pose | {numbers['repeat']:.2f} | | | | | |")
+    print(f"| nearest training frame, 8 later | {numbers['lookup']:.2f} | | | | | |")
     fitted = numbers["learnings"]
     numbers["learnings"] = {k: fitted[k] for k in LEARNINGS if k in fitted}  # in their order
     numbers["seconds"] = time.perf_counter() - begin

@@ -485,7 +485,9 @@ def forecast_section(f: dict) -> list[str]:
         "steps are mean-predicted (`simulate`), or mean-predicted and optimised with the "
         "window's latents as fixed history (`optimize_trajectory`), and mapped to a pose by the "
         "map's mean given the training poses and the window's (`FittedState.predictor_given`); "
-        f"that is `model.forecast(window, {ahead}, optimize=...)`. Error: the Euclidean norm "
+        f"that is `model.forecast(window, {ahead}, samples=0)` and `optimize=True` (the "
+        "library's default forecast averages the map's mean over sampled latent paths "
+        "instead; below). Error: the Euclidean norm "
         "over all channels of the predicted pose, RMS over the test frames. For each kernel the "
         "setting (MAP; balanced; TPAMI's fixed α, lin+RBF only) was chosen on a validation "
         "split inside the training frames: "
@@ -586,27 +588,32 @@ def default_forecast_lines(d: dict, f: dict) -> list[str]:
     best = chosen_test(f)["linear+rbf"]
     default = d["learnings"][d["default"]]
     rows = [
-        f"| {_label(name, d['default'])} | {r['forecast']:.2f} | {r['optimised']:.2f} | "
-        f"{r['seconds']:.0f} | {r['n_iter']} | {yes(r['converged'])} |"
+        f"| {_label(name, d['default'])} | {r['averaged']:.2f} | {r['forecast']:.2f} | "
+        f"{r['optimised']:.2f} | {r['seconds']:.0f} | {r['n_iter']} | {yes(r['converged'])} |"
         for name, r in d["learnings"].items()
     ]
     return [
         "The same protocol with every learning at the constructor's defaults, no per-kernel "
         f"choice (`experiments/forecast_default.py`, {d['seconds']:.0f} s; first-order "
-        "linear+RBF dynamics, the default `max_iter`), test frames:",
+        "linear+RBF dynamics, the default `max_iter`), test frames. `averaged` is the "
+        "library's default forecast, `model.forecast(window, 8)`: the map's mean averaged over "
+        "256 latent paths drawn step by step from the dynamics' predictive distribution, an "
+        "estimate of the expected pose; mean-prediction (`samples=0`) and its optimisation are "
+        "the paper's two rows:",
         "",
-        "| learning | mean-prediction | optimisation | fit s | iterations | converged |",
-        "|---|---|---|---|---|---|",
+        "| learning | averaged | mean-prediction | optimisation | fit s | iterations | converged |",
+        "|---|---|---|---|---|---|---|",
         *rows,
-        f"| repeat the current pose | {d['repeat']:.2f} | | | | |",
+        f"| repeat the current pose | {d['repeat']:.2f} | | | | | |",
         f"| nearest training frame, the frame {PAPER['frames_ahead']} after it | "
-        f"{d['lookup']:.2f} | | | | |",
+        f"{d['lookup']:.2f} | | | | | |",
         "",
         f"The setting the per-kernel table above chose for linear+RBF has {best[0]:.2f} / "
         f"{best[1]:.2f} (mean-prediction / optimisation). When the default learning was asked "
         f"for, the best setting of that table had {d['asked']:.2f} (mean-prediction), against "
-        f"the default's {default['forecast']:.2f} by mean-prediction and "
-        f"{default['optimised']:.2f} optimised here.",
+        f"the default's {default['averaged']:.2f} as it forecasts by default, "
+        f"{default['forecast']:.2f} by mean-prediction and {default['optimised']:.2f} "
+        "optimised here.",
         "",
     ]
 

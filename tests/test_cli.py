@@ -643,6 +643,25 @@ def test_forecast_continues_a_motion(work, capsys):
     assert len((work / "f.csv").read_text().splitlines()) == 1 + 27
 
 
+def test_forecast_averages_sampled_paths_or_mean_predicts(work, capsys):
+    Y = np.load(work / "walk.npy")[:20]
+    np.save(work / "start.npy", Y)
+    model = load_file(work / "w.gpdm").model
+    for options, expected in [
+        ([], model.forecast(Y, 5)),
+        (["--samples", "0"], model.forecast(Y, 5, samples=0)),
+        (["--samples", "16", "--seed", "2"], model.forecast(Y, 5, samples=16, seed=2)),
+        (["--optimize"], model.forecast(Y, 5, optimize=True)),
+    ]:
+        argv = ["forecast", work / "w.gpdm", work / "start.npy", "--horizon", "5", *options]
+        status, _, err = _run(capsys, *argv, "-o", work / "f.npy")
+        assert status == 0, err
+        np.testing.assert_allclose(np.load(work / "f.npy"), expected, rtol=1e-9, atol=1e-9)
+    status, _, err = _run(capsys, *argv, "--samples", "4", "-o", work / "g.npy")
+    assert "--samples: belongs to the averaged forecast" in _one_line_error(status, err)
+    assert not (work / "g.npy").exists()
+
+
 def test_fill_checks_its_frames_before_any_work(work, capsys):
     for spec, message in [
         ("40:x", "frame ranges"),

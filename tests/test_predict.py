@@ -468,7 +468,39 @@ def test_fill_and_forecast_of_a_new_sequence_map_given_its_observed_poses(
     history = m.infer_latents(window)
     joined = _joined(m, window, history, np.zeros(len(window), bool))
     expected = joined.reconstruct(m.simulate(history[-1], 6))[0]
-    np.testing.assert_allclose(m.forecast(window, 6), expected, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(m.forecast(window, 6, samples=0), expected, rtol=1e-9, atol=1e-10)
+    # by default, that map's mean averaged over the latent paths sample_paths draws
+    with jax.enable_x64(True):
+        key, state = jax.random.key(3), m.state_
+        paths = predict.sample_paths(state.predictor, state.dynamics, history[-1:], 6, key, 40)
+    expected = np.mean([joined.reconstruct(np.asarray(path))[0] for path in paths], axis=0)
+    averaged = m.forecast(window, 6, samples=40, seed=3)
+    np.testing.assert_allclose(averaged, expected, rtol=1e-9, atol=1e-10)
+    assert not np.allclose(averaged, m.forecast(window, 6, samples=40, seed=4))
+
+
+def test_sample_paths_draw_each_point_from_the_one_step_predictive(loop_model):
+    """Each drawn point, standardised by `next_point`'s mean and variance at the path's point
+    before it, is a standard normal draw (20000 paths, two steps; order 1 and 2)."""
+    order2 = _rebuilt(loop_model, [0.1, 1, 0.9, np.e], order=2)
+    for m in (loop_model, order2):
+        state, n = m.state_, 20_000
+        start = m.X_[0][-m.order :]
+        with jax.enable_x64(True):
+            paths = predict.sample_paths_jit(
+                state.predictor, state.dynamics, jnp.asarray(start), 2, jax.random.key(0), n
+            )
+            windows = [np.broadcast_to(start, (n, *start.shape))]
+            windows.append(np.concatenate([windows[0][:, 1:], paths[:, :1]], axis=1))
+            z = []
+            for step, W in enumerate(windows):
+                mean, var = predict.next_point(state.predictor, state.dynamics, jnp.asarray(W))
+                z.append((paths[:, step] - mean) / jnp.sqrt(var)[:, None])
+        assert paths.shape == (n, 2, m.latent_dim)
+        z = np.asarray(jnp.stack(z))  # (2 steps, n, d)
+        np.testing.assert_allclose(z.mean(axis=1), 0, atol=4 / math.sqrt(n))
+        np.testing.assert_allclose(z.var(axis=1), 1, atol=6 * math.sqrt(2 / n))
+        assert np.std(np.asarray(paths[:, 1]), axis=0).min() > 0  # the second point varies
 
 
 def test_forecast_beats_repeating_the_last_pose(loop_model):
@@ -554,6 +586,9 @@ def _bad_calls(m, gplvm, order2):
         (lambda: m.infer_latents(Y, missing=np.ones(3, bool)), r"missing\[0\]: expected a"),
         (lambda: m.forecast(nan_Y, 5), r"Y_observed: expected finite values"),
         (lambda: m.forecast(Y, 0), r"horizon: expected an integer >= 1, got 0"),
+        (lambda: m.forecast(Y, 3, True, samples=8), r"samples=8 belongs to the averaged"),
+        (lambda: m.forecast(Y, 3, samples=-1), r"samples: expected an integer >= 0, got -1"),
+        (lambda: m.forecast(Y, 3, seed=1.5), r"seed: expected an integer >= 0, got 1.5"),
         (lambda: m.optimize_trajectory(), r"give X_init, or x_start and n_steps"),
         (lambda: m.optimize_trajectory(np.zeros((1, 3))), r"X_init: with x_start=None .* got 1"),
         (lambda: m.optimize_trajectory(np.zeros((4, 3)), n_steps=4), r"n_steps: only used"),

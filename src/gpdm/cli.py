@@ -734,8 +734,13 @@ def _forecast(args: argparse.Namespace) -> int:
     _room(args.output, args.horizon + (T if args.with_observed else 0), saved, "--horizon")
     last = (len(given.Y) - 1) * step  # the input frame of the last model-rate frame
     ahead = -(-(T - 1 + args.horizon - last) // step)  # model-rate frames to reach the horizon
-    with _in_option_terms(horizon="--horizon", Y_observed=args.motion):
-        Y_new = np.asarray(saved.model.forecast(given.Y, ahead, optimize=args.optimize))
+    terms = dict(horizon="--horizon", Y_observed=args.motion, samples="--samples", seed="--seed")
+    with _in_option_terms(**terms):
+        forecast = saved.model.forecast
+        if args.optimize and args.samples is not None:
+            raise InputError("--samples: belongs to the averaged forecast, not --optimize")
+        options = {} if args.optimize else {"samples": args.samples, "seed": args.seed}
+        Y_new = np.asarray(forecast(given.Y, ahead, optimize=args.optimize, **options))
     Y = np.vstack([given.Y, Y_new])
     start = _root_start(given.at_model_rate(), saved.encoder)
     if step == 1:
@@ -987,6 +992,7 @@ GENERATE_EXAMPLES = """examples:
 FORECAST_EXAMPLES = """examples:
   gpdm forecast walk.gpdm start.bvh --horizon 60 -o future.bvh
   gpdm forecast walk.gpdm 07_03.amc --asf 07.asf --horizon 60 --with-observed -o both.bvh
+  gpdm forecast walk.gpdm start.bvh --horizon 60 --samples 0 -o mean-path.bvh
 """
 FILL_EXAMPLES = """examples:
   gpdm fill walk.gpdm gappy.bvh --missing 40:90 -o filled.bvh
@@ -1234,7 +1240,16 @@ def _add_forecast(sub) -> None:
         "--horizon", type=_count(1), required=True, metavar="H", help="frames to forecast"
     )
     p.add_argument("--with-observed", action="store_true", help="write observed frames too")
-    p.add_argument("--optimize", action="store_true", help="optimise the prediction (Sec. 3.3)")
+    p.add_argument(
+        "--samples",
+        type=_count(0),
+        metavar="K",
+        help="latent paths the forecast poses are averaged over (default 256; 0: mean-prediction)",
+    )
+    p.add_argument("--seed", type=_count(0), default=0, metavar="S", help="seed of the paths")
+    p.add_argument(
+        "--optimize", action="store_true", help="optimise the mean-prediction (Sec. 3.3)"
+    )
 
 
 def _add_fill(sub) -> None:

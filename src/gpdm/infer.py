@@ -27,6 +27,7 @@ from .predict import (
     conditional_nll,
     pairs_nll,
     reconstruct_jit,
+    sample_paths_jit,
     simulate_jit,
     trajectory_nll,
 )
@@ -34,6 +35,8 @@ from .state import FittedState
 
 #: how `new_sequence_nll` scores the observed poses of a new sequence
 LIKELIHOODS = ("mean", "joint")
+#: the latent paths a forecast's poses are averaged over (`forecast`), when none is given
+FORECAST_SAMPLES = 256
 
 
 def check_likelihood(likelihood) -> None:
@@ -249,19 +252,31 @@ def forecast(
     optimize: bool,
     likelihood: str,
     max_iter: int,
+    samples: int = 0,
+    seed: int = 0,
 ) -> np.ndarray:
     """Poses ``(horizon, D)`` in data units after the centred observed poses ``Yc (T, D)``.
 
-    Infers the observed frames' latents (`infer_latents`), mean-predicts ``horizon`` points
-    from the last ``order`` of them, optionally optimises that prediction with all inferred
-    latents as the fixed history (`optimize_trajectory`), and maps the points by the map's
-    mean given the training and the observed poses (`FittedState.predictor_given`).
+    Infers the observed frames' latents (`infer_latents`), then from the last ``order`` of
+    them either mean-predicts ``horizon`` points (``samples=0``), optionally optimising that
+    prediction with all inferred latents as the fixed history (`optimize_trajectory`), or
+    draws ``samples`` latent paths (`gpdm.predict.sample_paths`, random key ``seed``). The
+    points are mapped by the map's mean given the training and the observed poses
+    (`FittedState.predictor_given`); over drawn paths the poses are averaged, a Monte Carlo
+    estimate of each future frame's expected pose ``E[μ_Y(x_{t+h})]``.
     """
     history = infer_latents(state, Yc, mask, None, likelihood, max_iter)
-    X = np.asarray(simulate_jit(state.predictor, state.dynamics, history[-state.order :], horizon))
-    if optimize:
-        X = optimize_trajectory(state, history, X, max_iter)
-    return np.asarray(reconstruct_jit(state.predictor_given(history, Yc, mask), X)[0])
+    start = history[-state.order :]
+    p = state.predictor_given(history, Yc, mask)
+    if optimize or not samples:
+        X = np.asarray(simulate_jit(state.predictor, state.dynamics, start, horizon))
+        if optimize:
+            X = optimize_trajectory(state, history, X, max_iter)
+        return np.asarray(reconstruct_jit(p, X)[0])
+    key = jax.random.key(seed)
+    paths = sample_paths_jit(state.predictor, state.dynamics, start, horizon, key, samples)
+    poses = reconstruct_jit(p, paths.reshape(samples * horizon, -1))[0]
+    return np.asarray(poses.reshape(samples, horizon, -1).mean(axis=0))
 
 
 def fill_missing(

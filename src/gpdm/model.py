@@ -597,22 +597,31 @@ class GPDM:
         missing: ArrayLike | None = None,
         likelihood: str = "mean",
         max_iter: int = 500,
+        samples: int | None = None,
+        seed: int = 0,
     ) -> np.ndarray:
         """Poses of the ``horizon`` frames after an observed sequence (§3.3).
 
-        Infers the latent points of the observed frames (:meth:`infer_latents`), then
-        mean-predicts ``horizon`` points from its last ``order`` latents (:meth:`simulate`);
-        with ``optimize=True`` that prediction is then optimised (:meth:`optimize_trajectory`)
-        given all the inferred latents of the observed frames as the fixed history. The
-        latents are mapped to poses by the map's mean.
+        Infers the latent points of the observed frames (:meth:`infer_latents`). From their
+        last ``order`` latents it draws ``samples`` latent paths, each point from the
+        dynamics' one-step predictive distribution (`gpdm.predict.sample_paths`), and averages
+        the map's mean over them: an estimate of each frame's expected pose, the forecast of
+        least expected squared error. ``samples=0`` mean-predicts one path instead
+        (:meth:`simulate`, the paper's §3.3 rows); ``optimize=True`` then optimises it
+        (:meth:`optimize_trajectory`) given all the inferred latents of the observed frames
+        as the fixed history. The map's mean is the GP's given the training poses and the
+        observed ones.
 
         Args:
             Y_observed: poses ``(T, D)`` in data units, ``T >= order + 1``.
             horizon: frames to predict (>= 1).
-            optimize: optimise the predicted trajectory instead of mean-prediction alone.
+            optimize: optimise the mean-predicted trajectory (no ``samples`` then).
             missing: a mask for ``Y_observed`` as in :meth:`infer_latents`.
             likelihood: how the observed poses are scored, as in :meth:`infer_latents`.
             max_iter: the most L-BFGS iterations of each optimisation.
+            samples: latent paths to average over (default
+                `gpdm.infer.FORECAST_SAMPLES`, 256); 0 for mean-prediction.
+            seed: the random seed of the paths.
 
         Returns:
             Poses ``(horizon, D)`` in data units.
@@ -620,14 +629,25 @@ class GPDM:
         state = self._dynamic_state("forecast")
         Yc, mask = self._new_sequence(state, Y_observed, missing, "Y_observed")
         horizon = check_count(horizon, "horizon")
-        check_size(horizon, 16 * (state.n_channels + state.latent_dim), "horizon")
+        if optimize and samples is not None:
+            raise InputError(
+                f"samples={samples!r} belongs to the averaged forecast; optimize=True optimises "
+                "one mean-predicted trajectory: drop samples, or optimize"
+            )
+        samples = 0 if optimize else infer.FORECAST_SAMPLES if samples is None else samples
+        samples = check_count(samples, "samples", least=0)
+        seed = check_count(seed, "seed", least=0)
+        per_frame = 16 * (state.n_channels + state.latent_dim) * max(samples, 1)
+        check_size(horizon, per_frame, "horizon")
         check_size(len(Yc), trajectory_bytes(len(Yc), state), "Y_observed")  # its latents
         if optimize:  # the observed and predicted points optimised together
             n = len(Yc) + horizon
             check_size(n, trajectory_bytes(n, state), "horizon (with the observed frames)")
         max_iter = check_count(max_iter, "max_iter")
         infer.check_likelihood(likelihood)
-        return infer.forecast(state, Yc, mask, horizon, bool(optimize), likelihood, max_iter)
+        return infer.forecast(
+            state, Yc, mask, horizon, bool(optimize), likelihood, max_iter, samples, seed
+        )
 
     @compute
     def fill_missing(

@@ -253,6 +253,27 @@ def simulate(p: Predictor, s: Structure, start: jnp.ndarray, n_steps: int) -> jn
     return jax.lax.scan(step, start, None, length=n_steps)[1]
 
 
+def sample_paths(
+    p: Predictor, s: Structure, start: jnp.ndarray, n_steps: int, key: jax.Array, n_samples: int
+) -> jnp.ndarray:
+    """``n_samples`` latent paths ``(n_samples, n_steps, d)`` from ``start (order, d)``, each
+    point drawn from the dynamics' one-step predictive ``N(μ_X, σ²_X I)`` (Eqs. 17–18, via
+    `next_point`) after the path's previous points; ``key`` a JAX random key.
+
+    Each step is conditioned on the training pairs alone (the drawn points do not join the
+    dynamics' data), so the steps' draws are independent given those: cheaper than the joint
+    density's fair samples (`gpdm.sample`, HMC), and a little wider than them.
+    """
+
+    def step(windows, k):
+        mean, var = next_point(p, s, windows)
+        x = mean + jnp.sqrt(var)[:, None] * jax.random.normal(k, mean.shape, mean.dtype)
+        return jnp.concatenate([windows[:, 1:], x[:, None]], axis=1), x
+
+    windows = jnp.broadcast_to(start, (n_samples, *start.shape))
+    return jax.lax.scan(step, windows, jax.random.split(key, n_steps))[1].transpose(1, 0, 2)
+
+
 # ----------------------------------------------------------------- joint densities
 
 
@@ -319,6 +340,7 @@ def trajectory_log_density(
 # ----------------------------------------------------------------- jitted entry points
 
 simulate_jit = jax.jit(simulate, static_argnames=("s", "n_steps"))
+sample_paths_jit = jax.jit(sample_paths, static_argnames=("s", "n_steps", "n_samples"))
 reconstruct_jit = jax.jit(reconstruct)
 next_point_jit = jax.jit(next_point, static_argnames="s")
 trajectory_log_density_jit = jax.jit(trajectory_log_density, static_argnames="s")

@@ -61,9 +61,11 @@ def forecast_error(
     horizon: int = 8,
     window: int = 10,
     optimize: bool = False,
+    samples: int | None = None,
 ) -> float:
     """RMS over ``starts`` of the error of the pose forecast ``horizon`` frames after each
-    (``model.forecast``: mean-prediction, or with ``optimize`` that prediction optimised).
+    (``model.forecast``: averaged over ``samples`` latent paths, its default when None;
+    mean-prediction with ``samples=0``; with ``optimize`` the mean-prediction optimised).
 
     ``Y (T, D)`` holds the frames the forecasts see (from ``max(0, t - window + 1)`` to t) and
     their targets ``Y[t + horizon]``; every ``t + horizon < T``.
@@ -73,7 +75,8 @@ def forecast_error(
         observed = Y[max(0, t - window + 1) : t + 1]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", JitterWarning)
-            predicted = model.forecast(observed, horizon, optimize=optimize)[-1]
+            options = {"optimize": True} if optimize else {"samples": samples}
+            predicted = model.forecast(observed, horizon, **options)[-1]
         errors.append(frame_errors(predicted, Y[t + horizon]))
     return rms(errors)
 
