@@ -724,6 +724,8 @@ def _generation_checks(model, tails: list[np.ndarray], method: str) -> list[tupl
 
 
 def _forecast(args: argparse.Namespace) -> int:
+    if args.optimize and args.samples is not None:
+        raise InputError("--samples: belongs to the averaged forecast, not to --optimize")
     files.output_kind(args.output)
     _check_outputs(_motion_outputs(args.output), args.model, args.motion, args.asf)
     saved = load_file(args.model)
@@ -734,13 +736,9 @@ def _forecast(args: argparse.Namespace) -> int:
     _room(args.output, args.horizon + (T if args.with_observed else 0), saved, "--horizon")
     last = (len(given.Y) - 1) * step  # the input frame of the last model-rate frame
     ahead = -(-(T - 1 + args.horizon - last) // step)  # model-rate frames to reach the horizon
-    terms = dict(horizon="--horizon", Y_observed=args.motion, samples="--samples", seed="--seed")
-    with _in_option_terms(**terms):
-        forecast = saved.model.forecast
-        if args.optimize and args.samples is not None:
-            raise InputError("--samples: belongs to the averaged forecast, not --optimize")
-        options = {} if args.optimize else {"samples": args.samples, "seed": args.seed}
-        Y_new = np.asarray(forecast(given.Y, ahead, optimize=args.optimize, **options))
+    options = {"optimize": True} if args.optimize else {"samples": args.samples, "seed": args.seed}
+    with _in_option_terms(horizon="--horizon", Y_observed=args.motion):
+        Y_new = np.asarray(saved.model.forecast(given.Y, ahead, **options))
     Y = np.vstack([given.Y, Y_new])
     start = _root_start(given.at_model_rate(), saved.encoder)
     if step == 1:

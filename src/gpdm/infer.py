@@ -252,8 +252,8 @@ def forecast(
     optimize: bool,
     likelihood: str,
     max_iter: int,
-    samples: int = 0,
-    seed: int = 0,
+    samples: int,
+    seed: int,
 ) -> np.ndarray:
     """Poses ``(horizon, D)`` in data units after the centred observed poses ``Yc (T, D)``.
 
