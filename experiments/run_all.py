@@ -485,9 +485,9 @@ def forecast_section(f: dict) -> list[str]:
         "steps are mean-predicted (`simulate`), or mean-predicted and optimised with the "
         "window's latents as fixed history (`optimize_trajectory`), and mapped to a pose by the "
         "map's mean given the training poses and the window's (`FittedState.predictor_given`); "
-        f"that is `model.forecast(window, {ahead}, samples=0)` and `optimize=True` (the "
-        "library's default forecast averages the map's mean over sampled latent paths "
-        "instead; below). Error: the Euclidean norm "
+        f"that is `model.forecast(window, {ahead})` with no sampled paths, and with "
+        "`optimize=True` (the library's default forecast averages the map's mean over sampled "
+        "latent paths instead; below). Error: the Euclidean norm "
         "over all channels of the predicted pose, RMS over the test frames. For each kernel the "
         "setting (MAP; balanced; TPAMI's fixed α, lin+RBF only) was chosen on a validation "
         "split inside the training frames: "
@@ -596,10 +596,10 @@ def default_forecast_lines(d: dict, f: dict) -> list[str]:
         "The same protocol with every learning at the constructor's defaults, no per-kernel "
         f"choice (`experiments/forecast_default.py`, {d['seconds']:.0f} s; first-order "
         "linear+RBF dynamics, the default `max_iter`), test frames. `averaged` is the "
-        "library's default forecast, `model.forecast(window, 8)`: the map's mean averaged over "
-        "256 latent paths drawn step by step from the dynamics' predictive distribution, an "
-        "estimate of the expected pose; mean-prediction (`samples=0`) and its optimisation are "
-        "the paper's two rows:",
+        f"library's default forecast, `model.forecast(window, {PAPER['frames_ahead']})`: the "
+        "map's mean averaged over latent paths drawn step by step from the dynamics' "
+        "predictive distribution, an estimate of the expected pose; mean-prediction (no "
+        "sampled paths) and its optimisation are the paper's two rows:",
         "",
         "| learning | averaged | mean-prediction | optimisation | fit s | iterations | converged |",
         "|---|---|---|---|---|---|---|",
