@@ -658,7 +658,7 @@ def test_forecast_averages_sampled_paths_or_mean_predicts(work, capsys):
         assert status == 0, err
         np.testing.assert_allclose(np.load(work / "f.npy"), expected, rtol=1e-9, atol=1e-9)
     status, _, err = _run(capsys, *argv, "--samples", "4", "-o", work / "g.npy")
-    assert "--samples: belongs to the averaged forecast" in _one_line_error(status, err)
+    assert "--samples: 4 belongs to the averaged forecast" in _one_line_error(status, err)
     assert not (work / "g.npy").exists()
 
 

@@ -586,7 +586,7 @@ def _bad_calls(m, gplvm, order2):
         (lambda: m.infer_latents(Y, missing=np.ones(3, bool)), r"missing\[0\]: expected a"),
         (lambda: m.forecast(nan_Y, 5), r"Y_observed: expected finite values"),
         (lambda: m.forecast(Y, 0), r"horizon: expected an integer >= 1, got 0"),
-        (lambda: m.forecast(Y, 3, True, samples=8), r"samples=8 belongs to the averaged"),
+        (lambda: m.forecast(Y, 3, True, samples=8), r"samples: 8 belongs to the averaged forecast"),
         (lambda: m.forecast(Y, 3, samples=-1), r"samples: expected an integer >= 0, got -1"),
         (lambda: m.forecast(Y, 3, seed=1.5), r"seed: expected an integer >= 0, got 1.5"),
         (lambda: m.optimize_trajectory(), r"give X_init, or x_start and n_steps"),

@@ -724,8 +724,6 @@ def _generation_checks(model, tails: list[np.ndarray], method: str) -> list[tupl
 
 
 def _forecast(args: argparse.Namespace) -> int:
-    if args.optimize and args.samples is not None:
-        raise InputError("--samples: belongs to the averaged forecast, not to --optimize")
     files.output_kind(args.output)
     _check_outputs(_motion_outputs(args.output), args.model, args.motion, args.asf)
     saved = load_file(args.model)
@@ -736,8 +734,8 @@ def _forecast(args: argparse.Namespace) -> int:
     _room(args.output, args.horizon + (T if args.with_observed else 0), saved, "--horizon")
     last = (len(given.Y) - 1) * step  # the input frame of the last model-rate frame
     ahead = -(-(T - 1 + args.horizon - last) // step)  # model-rate frames to reach the horizon
-    options = {"optimize": True} if args.optimize else {"samples": args.samples, "seed": args.seed}
-    with _in_option_terms(horizon="--horizon", Y_observed=args.motion):
+    options = dict(optimize=args.optimize, samples=args.samples, seed=args.seed)
+    with _in_option_terms(horizon="--horizon", Y_observed=args.motion, samples="--samples"):
         Y_new = np.asarray(saved.model.forecast(given.Y, ahead, **options))
     Y = np.vstack([given.Y, Y_new])
     start = _root_start(given.at_model_rate(), saved.encoder)

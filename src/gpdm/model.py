@@ -631,7 +631,7 @@ class GPDM:
         horizon = check_count(horizon, "horizon")
         if optimize and samples is not None:
             raise InputError(
-                f"samples={samples!r} belongs to the averaged forecast; optimize=True optimises "
+                f"samples: {samples!r} belongs to the averaged forecast; optimize=True optimises "
                 "one mean-predicted trajectory: drop samples, or optimize"
             )
         samples = 0 if optimize else infer.FORECAST_SAMPLES if samples is None else samples

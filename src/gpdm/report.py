@@ -8,7 +8,7 @@ import numpy as np
 
 from .kernels import DynamicsKernel
 from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
-from .scores import MOTION_GOOD, NEAR_GOOD, near_and_motion
+from .scores import MOTION_GOOD, NEAR_GOOD, frame_steps, near_and_motion
 
 #: the generated frames `generation_check` looks at: the last half, at most this many (issue
 #: 11's measure looks at the last 500 of 1000), and no check below `MIN_CHECKED` of them
@@ -39,9 +39,10 @@ def checked_frames(n_frames: int) -> int:
 
 def local_pace(R: np.ndarray, t: int) -> float:
     """The mean frame-to-frame distance of poses ``R (T, D)`` over the `MIN_CHECKED` steps
-    around frame ``t`` (fewer at the ends), over that of all of them: how fast a training motion
-    moves there (a golf swing: about a third of its pace at its ends, where it stands)."""
-    steps = np.linalg.norm(np.diff(R, axis=0), axis=1)
+    around frame ``t`` (the window kept inside the sequence at its ends), over that of all of
+    them: how fast a training motion moves there (a golf swing: about a third of its pace at
+    its ends, where it stands)."""
+    steps = frame_steps(R)
     low = min(max(t - MIN_CHECKED // 2, 0), max(len(steps) - MIN_CHECKED, 0))
     return float(np.mean(steps[low : low + MIN_CHECKED]) / np.mean(steps))
 

@@ -75,8 +75,7 @@ def forecast_error(
         observed = Y[max(0, t - window + 1) : t + 1]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", JitterWarning)
-            options = {"optimize": True} if optimize else {"samples": samples}
-            predicted = model.forecast(observed, horizon, **options)[-1]
+            predicted = model.forecast(observed, horizon, optimize, samples=samples)[-1]
         errors.append(frame_errors(predicted, Y[t + horizon]))
     return rms(errors)
 
