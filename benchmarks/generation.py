@@ -3,30 +3,27 @@
 For each walk (one CMU trial as one sequence at 60 Hz, ``nips62``, the default model:
 first-order linear+RBF dynamics, d = 3) and each learning (constructor defaults otherwise),
 fit, mean-predict 1000 steps from the last training latent point (`GPDM.simulate`), map them
-to poses (`GPDM.reconstruct`) and, over the last 500 poses:
+to poses (`GPDM.reconstruct`) and, over the last 500 poses, issue 31's measure
+(`gpdm.scores.near_and_pace`):
 
 - ``near``: the median over those poses of the distance to the nearest training pose, over the
   median training frame-to-frame distance (good: <= 2; large: it left the data);
-- ``motion``: the mean generated frame-to-frame distance over the mean training one (good:
-  0.75-1.33; about 0: it froze; large: it races);
-- ``own`` (not part of the verdict): the same generated distance over the mean frame-to-frame
-  distance of the map's mean at the training latents, the model's own reconstruction of the
-  training motion. Most of a raw CMU step is frame-level jitter that a smoothing map leaves
-  out (docs/research/default-learning.md, R3.2), so ``own`` separates "walks at the data's
-  speed" from "reproduces the jitter".
+- ``pace``: the mean distance between generated poses 6 frames (0.1 s) apart over the same
+  mean within the training frames (good: 0.75-1.33; under 0.25: frozen; large: it races).
 
 Distances are Euclidean over all channels, in data units. Each row also says whether the fit
-converged, whether a learned hyperparameter ended at the box, its seconds and iterations.
+converged, whether a learned hyperparameter ended at the box, its seconds and iterations, and
+for the default which dynamics its choice kept (`gpdm.choice`).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/generation.py [--walks walks|runs|07_01,35_01]
         [--learnings map,balanced,fixed,default] [--max-iter N]
 
 ``--walks runs`` measures the ten run/jog trials of subject 35 (35_17-35_26, the CMU index's
-"run/jog"), periodic motions that no setting of the default was chosen on: a held-out check.
+"run/jog"), periodic motions of one to two strides each.
 
 Baselines of the same measure, on the training motion itself: ``repeat`` (the last pose held:
-motion 0) and ``loop`` (the training frames replayed from the start: near 0, motion 1 but
-for the jump back).
+pace 0) and ``loop`` (the training frames replayed from the start: near 0, pace 1 but for the
+jump back).
 """
 
 from __future__ import annotations
@@ -40,14 +37,8 @@ from pathlib import Path
 import numpy as np
 
 import gpdm
-from gpdm.scores import (
-    MOTION_GOOD,
-    NEAR_GOOD,
-    mean_generation,
-    near_and_motion,
-    reconstructed_training,
-)
-from gpdm.settings import LEARNINGS
+from gpdm.scores import FROZEN, good, mean_generation, near_and_pace
+from gpdm.settings import HELD_ALPHA, LEARNINGS
 
 CMU = Path(
     os.environ.get("GPDM_CMU_DIR", Path(__file__).resolve().parents[2] / "shared/data/cmu-mocap")
@@ -62,22 +53,22 @@ RUNS = tuple(f"35_{i}" for i in range(17, 27))
 N_STEPS, TAIL = 1000, 500
 
 
+#: the frame rate of `load_walk`'s poses
+RATE = 60.0
+
+
 def load_walk(trial: str) -> np.ndarray:
-    """CMU ``trial`` at 60 Hz, encoded as ``nips62``: ``Y (T, 62)``."""
+    """CMU ``trial`` at `RATE` (60 Hz), encoded as ``nips62``: ``Y (T, 62)``."""
     subject = trial.split("_")[0]
     motion = gpdm.mocap.load_amc(CMU / subject / f"{subject}.asf", CMU / subject / f"{trial}.amc")
     return gpdm.mocap.PoseEncoder(preset="nips62").fit_transform(motion.subsample(2))
-
-
-def good(m: dict[str, float]) -> bool:
-    return m["near"] <= NEAR_GOOD and 1 / MOTION_GOOD <= m["motion"] <= MOTION_GOOD
 
 
 def at_box(model: gpdm.GPDM) -> list[str]:
     """Names of the learned hyperparameters that ended within 0.1% of the box."""
     settings = model.state_.settings
     low, high = settings.hyper_bounds
-    held = settings.method == "fixed"
+    held = settings.method == "fixed" or HELD_ALPHA.get(settings.dynamics_choice) is not None
     names = [*([] if held else [f"a{i + 1}" for i in range(model.alpha_.size)]), "b2", "b3"]
     values = [*([] if held else model.alpha_), *model.beta_[1:]]
     return [n for n, v in zip(names, values) if v <= low * 1.001 or v >= high / 1.001]
@@ -95,8 +86,8 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
     seconds = time.perf_counter() - start
     generated = mean_generation(model, model.X_[0][-1], N_STEPS, TAIL)
     return {
-        **near_and_motion(generated, Y),
-        "own": near_and_motion(generated, reconstructed_training(model))["motion"],
+        **near_and_pace(generated, Y, RATE),
+        "choice": model.state_.settings.dynamics_choice,
         "converged": bool(model.converged_),
         "at_box": at_box(model),
         "seconds": seconds,
@@ -109,7 +100,7 @@ def baselines(trial: str) -> dict[str, dict[str, float]]:
     Y = load_walk(trial)
     loop = np.concatenate([Y] * (-(-N_STEPS // len(Y))))[N_STEPS - TAIL : N_STEPS]
     repeat = np.repeat(Y[-1:], TAIL, axis=0)
-    return {"repeat": near_and_motion(repeat, Y), "loop": near_and_motion(loop, Y)}
+    return {"repeat": near_and_pace(repeat, Y, RATE), "loop": near_and_pace(loop, Y, RATE)}
 
 
 def main() -> None:
@@ -123,7 +114,7 @@ def main() -> None:
     learnings = args.learnings.split(",")
     print("| walk | frames | " + " | ".join(learnings) + " | repeat | loop |")
     print("|---|---|" + "---|" * (len(learnings) + 2))
-    totals = dict.fromkeys(learnings, 0)
+    totals, frozen = dict.fromkeys(learnings, 0), dict.fromkeys(learnings, 0)
     walks = {"walks": WALKS, "runs": RUNS}.get(args.walks) or args.walks.split(",")
     for trial in walks:
         cells, frames = [], 0
@@ -131,24 +122,29 @@ def main() -> None:
             r = run(trial, learning, args.max_iter)
             frames = r["frames"]
             totals[learning] += good(r)
+            frozen[learning] += r["pace"] < FROZEN
             flags = ("" if r["converged"] else " nc") + (
                 f" box:{','.join(r['at_box'])}" if r["at_box"] else ""
             )
             cells.append(
-                f"{r['near']:.2f} / {r['motion']:.2f}{' ✓' if good(r) else ''} "
-                f"(own {r['own']:.2f}; {r['seconds']:.0f} s, {r['n_iter']} it{flags})"
+                f"{r['near']:.2f} / {r['pace']:.2f}{' ✓' if good(r) else ''} "
+                f"({r['choice'] + '; ' if r['choice'] else ''}{r['seconds']:.0f} s, "
+                f"{r['n_iter']} it{flags})"
             )
         base = baselines(trial)
-        cells += [f"{b['near']:.2f} / {b['motion']:.2f}" for b in base.values()]
+        cells += [f"{b['near']:.2f} / {b['pace']:.2f}" for b in base.values()]
         print(f"| {trial} | {frames} | " + " | ".join(cells) + " |", flush=True)
     print()
     print(
-        "cells: near / motion (✓ good: near <= 2, motion 0.75-1.33), own (motion over the "
-        "model's reconstruction), fit seconds, iterations;"
+        "cells: near / pace (✓ good: near <= 2, pace 0.75-1.33), the default's dynamics "
+        "choice, fit seconds, iterations;"
     )
     print("nc = not converged (max_iter reached); box: hyperparameters at the box")
     for learning, n in totals.items():
-        print(f"{learning}: good on {n} of {len(walks)} walks")
+        print(
+            f"{learning}: good on {n} of {len(walks)}, frozen (pace < {FROZEN}) on "
+            f"{frozen[learning]}"
+        )
 
 
 if __name__ == "__main__":

@@ -9,9 +9,9 @@ on:
   35_03, 12_02, 07_01, 07_02 filled): the average fill error, beside k-NN-15 and a cubic
   spline of the same run;
 - **the subject-07 walks** (07_01, 07_02, 07_05, 07_09, 07_10, 07_11 at 30 Hz, ``nips62``, six
-  sequences of one latent space): issue 11's generation measure (`benchmarks/generation.py`:
+  sequences of one latent space): issue 31's generation measure (`benchmarks/generation.py`:
   1000 mean-prediction steps from the last point of the first sequence; ``near`` and
-  ``motion`` of the last 500 poses against that sequence);
+  ``pace`` of the last 500 poses against that sequence);
 - **§3.4's gap** (07_01 at 60 Hz, frames 54-103 missing, learned with the gap): the RMS error
   of the filled frames, beside the spline;
 - **the subject-35 set** (all 26 trials of ``../shared`` at 30 Hz, ``nips62``, one latent
@@ -79,7 +79,7 @@ def bound_gap(model: gpdm.GPDM) -> float:
 
 
 def generation(model: gpdm.GPDM, Y: np.ndarray) -> dict[str, float]:
-    return generation_measure(model, Y, model.X_[0][-1])
+    return generation_measure(model, Y, model.X_[0][-1], rate=30.0)
 
 
 def name(M) -> str:
@@ -138,7 +138,7 @@ def walks(trials, label: str, sizes, max_iter: int | None) -> None:
         if M is not None:
             extra += f", bound gap {bound_gap(model):.2%}"
         print(
-            f"  {name(M):<8} near {g['near']:5.2f}  motion {g['motion']:5.2f}  "
+            f"  {name(M):<8} near {g['near']:5.2f}  pace {g['pace']:5.2f}  "
             f"({seconds:.0f} s, {model.n_iter_} it{extra})",
             flush=True,
         )

@@ -443,9 +443,10 @@ def test_generate_reports_how_its_last_half_moves(work, capsys, monkeypatch):
     path = work / "checked.npy"
     status, out, err = _run(capsys, "generate", work / "w.gpdm", "--steps", "40", "-o", path)
     assert status == 0, err
-    model = load_file(work / "w.gpdm").model
-    reference = scores.reconstructed_training(model)
-    summary, warning = report.generation_check(model, reference, np.load(path)[-20:])
+    saved = load_file(work / "w.gpdm")
+    model, rate = saved.model, saved.metadata["encoder"]["fps"]
+    reference = scores.training_poses(model.state_)
+    summary, warning = report.generation_check(model, reference, np.load(path)[-20:], rate=rate)
     assert f"40 generated frames (mean); {summary}" in out
     assert summary.startswith("over the last 20 frames: pace ")
     assert (warning is None) == (f"{path}: the generated motion" not in err)
@@ -467,9 +468,9 @@ def test_checked_frames_are_the_last_half_within_bounds():
 
 def test_generation_check_names_what_went_wrong_and_what_to_try(work):
     model = load_file(work / "w.gpdm").model
-    reference = scores.reconstructed_training(model)
+    reference = scores.training_poses(model.state_)
     (R,) = reference
-    summary, warning = report.generation_check(model, reference, R)  # the model's own motion
+    summary, warning = report.generation_check(model, reference, R)  # the training motion
     assert "pace 1.00 of the training motion's, 0.00 of its steps" in summary and warning is None
     cases = {
         "comes to rest": np.repeat(R[:1], 10, axis=0),
@@ -477,51 +478,52 @@ def test_generation_check_names_what_went_wrong_and_what_to_try(work):
         "drifts away from the training motion": R + 1e3 * np.abs(R).max(),
         "cannot be measured against the training motion": np.where(R > R.mean(), np.nan, R),
     }
+    chosen = model.state_.settings.dynamics_choice
     for fault, generated in cases.items():
         _, warning = report.generation_check(model, reference, generated)
         faults = warning.split(" (")[0]
         assert faults == f"the generated motion {fault}", warning
-        assert "gpdm fit --learning fixed" in warning and "--start" in warning
+        assert f"another `gpdm fit --dynamics-choice` than this model's {chosen!r}" in warning
+        assert "--start" in warning
         assert "the learned dynamics' mean leads away from the training motion" in warning
-    slow = np.cumsum(np.repeat(np.diff(R, axis=0)[:1] * 0.5, 10, axis=0), axis=0) + R[0]
-    assert 0.05 < np.mean(scores.frame_steps(slow)) / np.mean(scores.frame_steps(R)) < 0.75
+    # the same steps taken at half the rate: slower than the training motion (pace 0.25-0.75)
+    at = np.arange(0, len(R) - 1, 0.5)
+    slow = R[at.astype(int)] + (at % 1)[:, None] * np.diff(R, axis=0)[at.astype(int)]
+    assert scores.FROZEN < scores.pace(slow, R) < 1 / scores.PACE_GOOD
     _, warning = report.generation_check(model, reference, slow, "hmc")
     assert warning.startswith("the generated motion slows down")
     assert "the trajectory goes away from the training motion" in warning
     fixed = gpdm.GPDM(learning="fixed", max_iter=2).fit(R)
     _, warning = report.generation_check(
-        fixed, scores.reconstructed_training(fixed), np.repeat(R[:1], 10, axis=0)
+        fixed, scores.training_poses(fixed.state_), np.repeat(R[:1], 10, axis=0)
     )
-    assert "refit with the default learning" in warning and "--learning fixed" not in warning
+    assert "refit with the default learning" in warning and "--dynamics-choice" not in warning
 
 
 def test_generation_check_says_where_the_training_motion_rests(work):
-    """Coming to rest near the data where the training motion itself moves slowly (a golf
-    swing ends standing) is said to be what the motion does there, not blamed on the
-    dynamics; resting far off, or where the training motion moves, gets the usual warning."""
+    """Coming to rest near the data where the training motion itself rests (a golf swing
+    ends standing: its last 0.3 s at under half its pace) is said to be what the motion does
+    there, not blamed on the dynamics; resting far off, or where the training motion moves,
+    gets the usual warning."""
     model = load_file(work / "w.gpdm").model
-    (R,) = scores.reconstructed_training(model)
-    steps = scores.frame_steps(R)
-    assert report.local_pace(R, 20) == pytest.approx(np.mean(steps[15:25]) / np.mean(steps))
-    assert report.local_pace(R, 0) == report.local_pace(R, 3)  # the first 10 steps
-    assert report.local_pace(R, len(R) - 1) == pytest.approx(np.mean(steps[-10:]) / np.mean(steps))
-    still_end = np.vstack([R[:-10], np.repeat(R[-11:-10], 10, axis=0)])  # its last 10 frames held
+    (R,) = scores.training_poses(model.state_)
+    still_end = np.vstack([R[:-20], np.repeat(R[-21:-20], 20, axis=0)])  # its last 20 held
     rest = np.repeat(still_end[-1:], 10, axis=0)
     away = R + 1e3 * np.abs(R).max()
     _, warning = report.generation_check(model, [away, still_end], rest)
     assert warning.startswith("the generated motion comes to rest")
-    t = len(R) - 11  # the first of the held frames
-    there = report.local_pace(still_end, t)
-    assert there < 1 / scores.MOTION_GOOD  # half the steps around it are still
+    t = len(R) - 21  # the first of the held frames
+    there = scores.local_pace(still_end, t)
+    assert there < scores.REST_PACE
     expected = f"It ends near frame {t} of training sequence 2, where the training motion"
     assert f"{expected} itself moves at {there:.2f} of its pace" in warning
-    assert "--learning fixed" not in warning and "--start" in warning
+    assert "--dynamics-choice" not in warning and "--start" in warning
     for reference, generated in [
         ([still_end], rest + 1e3 * np.abs(R).max()),  # at rest, but far off
         ([R], np.repeat(R[-1:], 10, axis=0)),  # where the training motion keeps moving
     ]:
         _, warning = report.generation_check(model, reference, generated)
-        assert "It ends near frame" not in warning and "--learning fixed" in warning
+        assert "It ends near frame" not in warning and "--dynamics-choice" in warning
 
 
 def test_generate_to_csv_npy_and_amc(work, capsys):

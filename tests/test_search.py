@@ -46,30 +46,63 @@ def _same_tables(a, b, rtol=1e-6) -> None:
 # ----------------------------------------------------------------- scores
 
 
-def test_generation_measure_of_the_training_motion_and_of_a_frozen_pose(Y):
-    replay = scores.near_and_motion(Y, Y)
-    assert replay["near"] == 0 and replay["motion"] == pytest.approx(1.0)
+def test_pace_and_near_of_the_training_motion_and_of_a_frozen_pose(Y):
+    replay = scores.near_and_pace(Y, Y)
+    assert replay["near"] == 0 and replay["pace"] == pytest.approx(1.0)
     assert replay["generation"] == pytest.approx(0.0, abs=1e-12)
-    frozen = scores.near_and_motion(np.repeat(Y[:1], 20, axis=0), Y)
-    assert frozen["motion"] == 0
-    assert frozen["generation"] == pytest.approx(-math.log(scores.FROZEN) / math.log(4 / 3))
-    # the bounds of "good": near 2, motion 3/4 and 4/3 give exactly 1
-    twice = scores.near_and_motion(Y[::2], Y)  # every other frame: about twice as fast
+    frozen = scores.near_and_pace(np.repeat(Y[:1], 20, axis=0), Y)
+    assert frozen["pace"] == 0 and not scores.good(frozen)
+    assert frozen["generation"] == pytest.approx(-math.log(scores.AT_REST) / math.log(4 / 3))
+    twice = scores.near_and_pace(Y[::2], Y)  # every other frame: about twice as fast
     assert twice["generation"] == pytest.approx(
-        max(twice["near"] / 2, abs(math.log(twice["motion"])) / math.log(4 / 3))
+        max(twice["near"] / 2, abs(math.log(twice["pace"])) / math.log(4 / 3))
+    )
+    assert scores.good(replay) and scores.good({"near": 2.0, "pace": 0.75})
+    assert not scores.good({"near": 2.01, "pace": 1.0}) and not scores.good(
+        {"near": 0, "pace": 1.34}
     )
 
 
-def test_generation_measure_takes_steps_within_each_training_sequence(Y):
-    """Against a list of sequences the frame-to-frame distances are taken within each; the
-    jump from one sequence's end to the next one's start is not a step."""
+def test_pace_compares_poses_a_tenth_of_a_second_apart(Y):
+    """``pace`` is the mean distance between poses round(0.1 s x rate) frames apart over the
+    same within the training sequence: a naive loop over the pairs gives the same, and the
+    stride follows the rate (6 frames at 60 Hz, 3 at 30 Hz, 12 at 120 Hz, at least 1)."""
+    assert [scores.stride(r) for r in (60, 30, 120, 24, 1, None)] == [6, 3, 12, 2, 1, 6]
+    generated = Y[::-1][5:] * 1.5
+    for rate, k in [(60.0, 6), (30.0, 3), (120.0, 12)]:
+        moved = [np.linalg.norm(generated[i + k] - generated[i]) for i in range(len(generated) - k)]
+        seen = [np.linalg.norm(Y[i + k] - Y[i]) for i in range(len(Y) - k)]
+        assert scores.pace(generated, Y, rate) == pytest.approx(np.mean(moved) / np.mean(seen))
+    with pytest.raises(InputError, match="rate: expected a positive frame rate"):
+        scores.pace(Y, Y, 0.0)
+    with pytest.raises(InputError, match="compares poses 6 frames apart"):
+        scores.pace(Y[:4], Y)
+
+
+def test_pace_and_near_take_steps_within_each_training_sequence(Y):
+    """Against a list of sequences the distances are taken within each; the jump from one
+    sequence's end to the next one's start is not a step."""
     far = Y + 1e3
-    two = scores.near_and_motion(Y, [Y, far])
-    steps = np.concatenate([scores.frame_steps(Y), scores.frame_steps(far)])
-    assert two["motion"] == pytest.approx(np.mean(scores.frame_steps(Y)) / np.mean(steps))
+    two = scores.near_and_pace(Y, [Y, far])
+    strided = np.concatenate([scores.frame_steps(Y, 6), scores.frame_steps(far, 6)])
+    assert two["pace"] == pytest.approx(np.mean(scores.frame_steps(Y, 6)) / np.mean(strided))
     assert two["near"] == pytest.approx(0.0, abs=1e-9)
-    joined = scores.near_and_motion(Y, np.concatenate([Y, far]))  # one sequence: the jump counts
-    assert joined["motion"] < 0.5 * two["motion"]
+    joined = scores.near_and_pace(Y, np.concatenate([Y, far]))  # one sequence: the jump counts
+    assert joined["pace"] < 0.5 * two["pace"]
+
+
+def test_local_pace_is_the_strided_pace_over_a_third_of_a_second(Y):
+    k, width = 6, 18  # 0.1 s and 0.3 s at 60 Hz
+    whole = np.mean(scores.frame_steps(Y, k))
+    assert scores.local_pace(Y, 20) == pytest.approx(
+        np.mean(scores.frame_steps(Y[11:29], k)) / whole
+    )
+    assert scores.local_pace(Y, len(Y) - 1) == pytest.approx(
+        np.mean(scores.frame_steps(Y[-width:], k)) / whole
+    )
+    assert scores.local_pace(Y, 0) == scores.local_pace(Y, 5)  # the first 18 frames
+    resting = np.vstack([Y, np.repeat(Y[-1:], 20, axis=0)])
+    assert scores.local_pace(resting, len(resting) - 1) == 0 < scores.REST_PACE
 
 
 def test_fill_positions_follow_tpami_table_2():
@@ -163,6 +196,7 @@ def test_search_scores_every_setting_as_a_direct_fit_does(Y):
             scores.fill_error(model.fill_missing, split.held_out[0], 4)
         )
         g = scores.generation_measure(model, split.train[0], model.X_[0][-1:])
+        assert record["pace"] == pytest.approx(g["pace"])
         assert record["generation"] == pytest.approx(g["generation"])
         assert record["n_iter"] == model.n_iter_ and record["error"] == ""
     best = min(result.records, key=lambda r: r["forecast"])

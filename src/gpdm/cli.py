@@ -37,6 +37,7 @@ from .progress import ProgressBar
 from .settings import (
     BACK_CONSTRAINTS,
     CONSTANT_CHANNELS,
+    DYNAMICS_CHOICES,
     DYNAMICS_FLOOR,
     HYPER_RANGE,
     LEARNINGS,
@@ -465,6 +466,7 @@ def _settings(args: argparse.Namespace) -> dict:
         "sparse_method": args.sparse_method,
         "back_constraint": args.back_constraint,
         "constant_channels": args.constant_channels,
+        "dynamics_choice": args.dynamics_choice,
         **{k: v for k in ("dynamics_floor", "map_floor") if (v := getattr(args, k)) is not None},
     }
 
@@ -535,6 +537,7 @@ def _search(args: argparse.Namespace) -> int:
         horizon=args.horizon,
         window=args.window,
         gap=args.gap,
+        rate=sources[0].motion.fps if encoder is not None else None,
         settings={k: v for k, v in _settings(args).items() if k not in grid},
         n_jobs=args.jobs,
         scheduler=args.scheduler,
@@ -678,7 +681,8 @@ def _generate(args: argparse.Namespace) -> int:
         posed = [_PosesKeepingTail(model, chunks, keep) for chunks in trajectories]
         outputs = [Output(path, args.steps, p) for path, p in zip(paths, posed, strict=True)]
         files.write_outputs(outputs, saved.encoder, saved.channels)
-    checks = _generation_checks(model, [p.tail for p in posed], args.method)
+    rate = saved.metadata["encoder"]["fps"] if saved.encoder is not None else None
+    checks = _generation_checks(model, [p.tail for p in posed], args.method, rate)
     for path, (summary, warning) in zip(paths, checks, strict=True):
         written = ", ".join(map(str, files.motion_files(path)))
         print(f"wrote {written}: {args.steps} generated frames ({args.method}){summary}")
@@ -705,17 +709,19 @@ class _PosesKeepingTail:
             yield P
 
 
-def _generation_checks(model, tails: list[np.ndarray], method: str) -> list[tuple[str, str | None]]:
-    """``("; " + summary, warning)`` of `gpdm.report.generation_check` for each array of
-    generated poses in ``tails`` (the training reconstruction built once, if needed);
-    ``("", None)`` for an empty one, too short to check (`gpdm.report.checked_frames`)."""
-    reference = scores.reconstructed_training(model) if any(len(t) for t in tails) else []
+def _generation_checks(
+    model, tails: list[np.ndarray], method: str, rate: float | None
+) -> list[tuple[str, str | None]]:
+    """``("; " + summary, warning)`` of `gpdm.report.generation_check` at ``rate`` frames per
+    second for each array of generated poses in ``tails`` (the training poses built once, if
+    needed); ``("", None)`` for an empty one, too short to check (`gpdm.report.checked_frames`)."""
+    reference = scores.training_poses(model.state_) if any(len(t) for t in tails) else []
     out = []
     for tail in tails:
         if len(tail) == 0:
             out.append(("", None))
         else:
-            summary, warning = report.generation_check(model, reference, tail, method)
+            summary, warning = report.generation_check(model, reference, tail, method, rate)
             out.append((f"; {summary}", warning))
     return out
 
@@ -936,7 +942,9 @@ def _demo(args: argparse.Namespace) -> int:
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)
     keep = report.checked_frames(len(Y_new))
-    [(summary, warning)] = _generation_checks(model, [Y_new[len(Y_new) - keep :]], "mean")
+    [(summary, warning)] = _generation_checks(
+        model, [Y_new[len(Y_new) - keep :]], "mean", motion.fps
+    )
     generated = encoder.inverse_transform(Y_new)
 
     save_model(paths["walk.gpdm"], model.state_, encoder, extra={"subsample": 1})
@@ -1145,6 +1153,14 @@ def _add_model_options(p, what: str) -> None:
         metavar="F",
         help=f"with --learning well_posed: the floor of the map noise std, as a fraction of "
         f"the standardised signal (default {MAP_FLOOR:g})",
+    )
+    p.add_argument(
+        "--dynamics-choice",
+        choices=DYNAMICS_CHOICES,
+        help="with --learning well_posed: learned (α learned), held or tpami (α held at a "
+        "small dynamics noise: TPAMI's fixed values with noise precision 1e4, or TPAMI's own), "
+        "or auto (the default: fit them in that order, keep the first whose generation from "
+        "the last frame keeps to the training motion's pace and poses; docs/default-learning.md)",
     )
     p.add_argument(
         "--back-constraint",

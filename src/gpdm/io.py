@@ -22,10 +22,12 @@ A model file (``.gpdm`` by convention) is a zip archive of
 Format versions: 1 is the original; 2 adds the encoder's ``"root_rotation"`` and
 ``encoder/root_reference``; 3 stores every setting of `gpdm.settings.Settings` (the learning,
 its bounds, initialisation and tolerances; 1 and 2 kept only the model settings of their
-time); 4 adds the setting ``inducing`` and the inducing inputs of a sparse model (`gpdm.sparse`).
-Files are written in version 4; a reader of version 3 or older refuses them with a request to
-upgrade. Versions 1 to 3 still load (as exact models): their missing settings
-take today's defaults and their learning follows from their ``balance`` and ``fix_dynamics``
+time); 4 adds the setting ``inducing`` and the inducing inputs of a sparse model (`gpdm.sparse`);
+5 adds the setting ``dynamics_choice`` and the ``"fit"`` field ``"choice"``, the candidates'
+generation scores (`gpdm.choice`; ``[[name, score or null], ...]``, null for an infinite
+score, or null when no choice was made). Files are written in version 5; a reader of version
+4 or older refuses them with a request to upgrade. Versions 1 to 4 still load (1 to 3 as
+exact models): their missing settings take today's defaults and their learning follows from their ``balance`` and ``fix_dynamics``
 (`Settings.from_json`); a version-1 file's encoder is ``"euler"``.
 
 Arrays are stored bit for bit, so a loaded model's `GPDM.neg_log_posterior` equals the saved
@@ -87,7 +89,7 @@ from .validate import as_masks, check_choice
 from .version import __version__
 
 FORMAT = "gpdm-model"
-FORMAT_VERSION = 4  # the version written, and the newest read (module docstring)
+FORMAT_VERSION = 5  # the version written, and the newest read (module docstring)
 METADATA = "gpdm.json"
 
 
@@ -219,6 +221,11 @@ def save_model(
             "converged": state.fit.converged,
             "message": state.fit.message,
             "scale": state.scale,
+            "choice": None
+            if state.fit.choice is None
+            else [
+                [name, score if math.isfinite(score) else None] for name, score in state.fit.choice
+            ],
         },
     }
     with atomic_path(path) as tmp:
@@ -764,7 +771,8 @@ def _check_entries(
 def _fit_info(reader: _Reader, fit, history: np.ndarray, version: int) -> tuple[FitInfo, float]:
     """The ``fit`` summary, checked, and the data scale of the fit (1 before version 3)."""
     keys = ("value", "n_iter", "n_eval", "converged", "message")
-    fit = reader.object(fit, "fit", (*keys, "scale") if version >= 3 else keys)
+    keys = (*keys, "scale") if version >= 3 else keys
+    fit = reader.object(fit, "fit", (*keys, "choice") if version >= 5 else keys)
     scale = float(reader.get(fit, "fit", "scale", POSITIVE)) if version >= 3 else 1.0
     info = FitInfo(
         value=float(reader.get(fit, "fit", "value", NUMBER)),
@@ -773,8 +781,27 @@ def _fit_info(reader: _Reader, fit, history: np.ndarray, version: int) -> tuple[
         n_eval=reader.get(fit, "fit", "n_eval", NULL | COUNT),
         converged=reader.get(fit, "fit", "converged", NULL | BOOL),
         message=reader.get(fit, "fit", "message", NULL | STRING),
+        choice=_choice(reader, fit) if version >= 5 else None,
     )
     return info, scale
+
+
+def _choice(reader: _Reader, fit: dict) -> tuple[tuple[str, float], ...] | None:
+    """The ``fit.choice`` field: null, or ``[[name, score or null], ...]``."""
+    entries = reader.get(fit, "fit", "choice", NULL | LIST)
+    if entries is None:
+        return None
+    out = []
+    for entry in entries:
+        if not (
+            isinstance(entry, list)
+            and len(entry) == 2
+            and isinstance(entry[0], str)
+            and (entry[1] is None or _is_number(entry[1]))
+        ):
+            raise reader.expected("fit.choice", "a list of [name, score or null] pairs", entries)
+        out.append((entry[0], math.inf if entry[1] is None else float(entry[1])))
+    return tuple(out)
 
 
 def _read(reader: _Reader) -> ModelFile:

@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import infer
+from .choice import learn_choosing
 from .errors import InputError, NotFittedError
-from .fit import centre, data_scale, learn
+from .fit import centre, data_scale
 from .predict import next_point_jit, reconstruct_jit, simulate_jit, trajectory_log_density_jit
 from .runtime import compute
 from .settings import NAMES, Settings, settings_from
@@ -205,7 +206,7 @@ class GPDM:
         settings = self.settings().replace(**overrides)
         Ys, masks = with_masks(Y, missing, "Y")
         masks = _widened(masks, encoder)
-        self.state_ = learn(
+        self.state_ = learn_choosing(
             settings, Ys, masks, X_init=X_init, progress=progress, callback=callback
         )
         return self

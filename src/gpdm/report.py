@@ -6,15 +6,14 @@ import math
 
 import numpy as np
 
+from . import scores
 from .kernels import DynamicsKernel
 from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
-from .scores import MOTION_GOOD, NEAR_GOOD, frame_steps, near_and_motion
+from .settings import HELD_ALPHA
 
 #: the generated frames `generation_check` looks at: the last half, at most this many (issue
-#: 11's measure looks at the last 500 of 1000), and no check below `MIN_CHECKED` of them
+#: 31's measure looks at the last 500 of 1000), and no check below `MIN_CHECKED` of them
 CHECKED_FRAMES, MIN_CHECKED = 500, 10
-#: a pace below this is motion come to rest (`generation_check`)
-AT_REST = 0.05
 
 
 def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
@@ -37,65 +36,55 @@ def checked_frames(n_frames: int) -> int:
     return n if n >= MIN_CHECKED else 0
 
 
-def local_pace(R: np.ndarray, t: int) -> float:
-    """The mean frame-to-frame distance of poses ``R (T, D)`` over the `MIN_CHECKED` steps
-    around frame ``t`` (the window kept inside the sequence at its ends), over that of all of
-    them: how fast a training motion moves there (a golf swing: about a third of its pace at
-    its ends, where it stands)."""
-    steps = frame_steps(R)
-    low = min(max(t - MIN_CHECKED // 2, 0), max(len(steps) - MIN_CHECKED, 0))
-    return float(np.mean(steps[low : low + MIN_CHECKED]) / np.mean(steps))
-
-
 def generation_check(
-    model, reference: list[np.ndarray], generated: np.ndarray, method: str = "mean"
+    model,
+    reference: list[np.ndarray],
+    generated: np.ndarray,
+    method: str = "mean",
+    rate: float | None = None,
 ) -> tuple[str, str | None]:
     """How generated poses ``generated (n, D)`` (data units: the last `checked_frames` of a
     generation by ``method``, ``"mean"``, ``"optimize"`` or ``"hmc"``) move against
-    ``reference``, the model's reconstruction of its training sequences
-    (`gpdm.scores.reconstructed_training`): ``(summary, warning)``.
+    ``reference``, the training poses (`gpdm.scores.training_poses`), at ``rate`` frames per
+    second (None: `gpdm.scores.DEFAULT_RATE`): ``(summary, warning)``.
 
-    The reconstruction (the map's mean at the training latents), not the raw poses: a smooth
-    map leaves out the capture's frame-level jitter, which is much of a raw frame-to-frame
-    distance (docs/default-learning.md). ``pace`` is the generated mean frame-to-frame
-    distance over the reconstruction's, ``near`` the median distance to the nearest
-    reconstructed frame over its median frame-to-frame distance
-    (`gpdm.scores.near_and_motion`; ``pace`` is the ``own`` of `benchmarks/generation.py`).
-    ``warning`` is None when ``near`` and ``pace`` are within issue 11's thresholds
-    (`gpdm.scores.NEAR_GOOD`, `gpdm.scores.MOTION_GOOD`; here against the reconstruction),
-    else what went wrong and what to try. A motion that comes to rest or slows near the data,
-    where the training motion itself moves slowly (`local_pace` at the reconstructed frame
-    nearest its last pose under ``1/MOTION_GOOD``: the end of a motion that does not repeat),
-    is said to do what the training motion does there rather than blamed on the dynamics.
+    ``pace`` and ``near`` are issue 31's (`gpdm.scores.near_and_pace`: the mean distance
+    between poses 0.1 s apart over the training motion's, and the median distance to the
+    nearest training pose over its median frame-to-frame distance). ``warning`` is None when
+    the generation is good (`gpdm.scores.good`), else what went wrong and what to try. A
+    motion that comes to rest or slows near the data, where the training motion itself rests
+    (`gpdm.scores.local_pace` at the training frame nearest its last pose under
+    `gpdm.scores.REST_PACE`: the end of a motion that does not repeat, such as a swing), is
+    said to do what the training motion does there rather than blamed on the dynamics.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
-        figures = near_and_motion(generated, reference)
-    pace, near = figures["motion"], figures["near"]
+        figures = scores.near_and_pace(generated, reference, rate)
+    pace, near = figures["pace"], figures["near"]
     summary = (
         f"over the last {len(generated)} frames: pace {pace:.2f} of the training motion's, "
         f"{near:.2f} of its steps from it"
     )
+    slow = 1 / scores.PACE_GOOD
     if not (math.isfinite(pace) and math.isfinite(near)):
         faults = ["cannot be measured against the training motion"]
     else:
         faults = [
-            *(["comes to rest"] if pace < AT_REST else []),
-            *(["slows down"] if AT_REST <= pace < 1 / MOTION_GOOD else []),
-            *(["speeds up"] if pace > MOTION_GOOD else []),
-            *(["drifts away from the training motion"] if near > NEAR_GOOD else []),
+            *(["comes to rest"] if pace < scores.FROZEN else []),
+            *(["slows down"] if scores.FROZEN <= pace < slow else []),
+            *(["speeds up"] if pace > scores.PACE_GOOD else []),
+            *(["drifts away from the training motion"] if near > scores.NEAR_GOOD else []),
         ]
     if not faults:
         return summary, None
     limits = (
-        f"against the training motion as the model reconstructs it, motion that keeps to the "
-        f"data moves at {1 / MOTION_GOOD:.2f}-{MOTION_GOOD:.2f} of its pace within "
-        f"{NEAR_GOOD:g} of its steps"
+        f"motion that keeps to the training motion moves at {slow:.2f}-{scores.PACE_GOOD:.2f} "
+        f"of its pace within {scores.NEAR_GOOD:g} of its steps"
     )
-    if pace < 1 / MOTION_GOOD and near <= NEAR_GOOD:
+    if pace < slow and near <= scores.NEAR_GOOD:
         j, t = _nearest_frame(reference, generated[-1])
         with np.errstate(divide="ignore", invalid="ignore"):  # nan: not said
-            there = local_pace(reference[j], t)
-        if there < 1 / MOTION_GOOD:
+            there = scores.local_pace(reference[j], t, rate)
+        if there < scores.REST_PACE:
             return summary, (
                 f"the generated motion {' and '.join(faults)} ({summary}; {limits}). It ends "
                 f"near frame {t} of training sequence {j + 1}, where the training motion itself "
@@ -103,16 +92,19 @@ def generation_check(
                 "swing, ends at rest): for more of it, start from an earlier frame (`gpdm "
                 "generate --start`)"
             )
-    learning = model.state_.settings.method
+    settings = model.state_.settings
+    learning = settings.method
     if learning == "fixed":
         refit = ", or refit with the default learning, which keeps to the data on some motions"
         refit += " where fixed α does not"
-    elif learning == "well_posed" and (model.dynamics, model.order) == ("linear+rbf", 1):
-        refit = ", or refit with `gpdm fit --learning fixed` (TPAMI's fixed dynamics), which"
-        refit += " keeps to the data on some motions where the default does not"
+    elif learning == "well_posed" and len(settings.replace(dynamics_choice=None).candidates) > 1:
+        refit = (
+            f", or refit with another `gpdm fit --dynamics-choice` than this model's "
+            f"{settings.dynamics_choice!r}"
+        )
     elif learning in ("map", "balanced"):
         refit = ", or refit with the default learning, which keeps to the data on more of the"
-        refit += f" walks measured than {learning!r}"
+        refit += f" motions measured than {learning!r}"
     else:
         refit = ""
     what = "the learned dynamics' mean leads" if method == "mean" else "the trajectory goes"
@@ -122,6 +114,18 @@ def generation_check(
         f"{refit} (docs/default-learning.md)"
     )
     return summary, warning
+
+
+def _choice_line(state) -> str:
+    """``gpdm info``'s line on the well-posed learning's dynamics choice (`gpdm.choice`)."""
+    held = HELD_ALPHA.get(state.settings.dynamics_choice)
+    kept = "learned" if held is None else f"held at {tuple(held)}"
+    line = f"dynamics: α {kept} (dynamics_choice={state.settings.dynamics_choice!r})"
+    if state.fit.choice is not None:
+        tried = ", ".join(f"{name} {score:.3g}" for name, score in state.fit.choice)
+        line += f", chosen by the generation check from each sequence's end (scores: {tried};"
+        line += " at most 1 is good)"
+    return line
 
 
 def _nearest_frame(reference: list[np.ndarray], pose: np.ndarray) -> tuple[int, int]:
@@ -201,6 +205,8 @@ def format_info(saved, path: str) -> str:
             "inducing points each "
             f"for {kinds} GP"
         )
+    if state.settings.method == "well_posed" and state.settings.dynamics_choice is not None:
+        lines.append(_choice_line(state))
     fit = meta["fit"]
     if fit["n_iter"] is not None:
         state = "converged" if fit["converged"] else "not converged"

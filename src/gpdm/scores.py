@@ -8,14 +8,14 @@
   frames is missing at each of several positions and filled (by `GPDM.fill_missing`, the
   segment a new sequence, or by any other fill such as a baseline's); the error is the RMS
   over the gap's frames of each frame's Euclidean norm, averaged over the positions.
-- `generation_measure` (issue 11's measure): mean-predict ``n_steps`` from a sequence's last
-  latent point and map the last ``tail`` points to poses. ``near`` is the median distance of
-  those poses to the nearest training pose over the median training frame-to-frame distance,
-  ``motion`` the mean generated frame-to-frame distance over the mean training one, and
-  ``generation = max(near / 2, |ln motion| / ln(4/3))``: at most 1 exactly when
-  ``near <= 2`` and ``3/4 <= motion <= 4/3`` (near the data, neither frozen nor racing).
-  A motion below `FROZEN` counts as `FROZEN` (frozen: the score is then about 48 whatever
-  the rounding left of the motion).
+- `generation_measure` (issue 31's measure): mean-predict ``n_steps`` from a sequence's last
+  latent point and map the last ``tail`` points to poses. ``pace`` (`pace`) is the mean
+  distance between poses `stride` frames apart (0.1 s: 6 frames at 60 Hz) over the same mean
+  within the training sequences, ``near`` (`near`) the median distance to the nearest
+  training pose over the median training frame-to-frame distance, and
+  ``generation = max(near / 2, |ln pace| / ln(4/3))``: at most 1 exactly when ``near <= 2``
+  and ``3/4 <= pace <= 4/3`` (`good`: near the data, neither slowed nor racing). A pace
+  below `AT_REST` counts as `AT_REST` (the score is then about 48).
 
 Distances are in data units over all channels.
 """
@@ -30,6 +30,8 @@ import numpy as np
 
 from .errors import InputError
 from .linalg import JitterWarning
+from .predict import reconstruct_jit
+from .runtime import compute
 from .validate import as_sequences
 
 #: the scores `gpdm.search` knows by name
@@ -38,11 +40,17 @@ SCORES = ("forecast", "fill", "generation")
 FILL_MARGIN = 4
 #: TPAMI Table 2's count of gap positions per segment
 FILL_POSITIONS = 12
-#: the ``motion`` below which a generation is frozen (`near_and_motion`)
-FROZEN = 1e-6
-#: issue 11's "good" generation: ``near`` at most `NEAR_GOOD`, ``motion`` within
-#: ``[1/MOTION_GOOD, MOTION_GOOD]`` (`near_and_motion`'s ``generation`` is then at most 1)
-NEAR_GOOD, MOTION_GOOD = 2.0, 4 / 3
+#: the time between the poses `pace` compares, in seconds (issue 31: 6 frames at 60 Hz)
+PACE_SECONDS = 0.1
+#: the frame rate assumed where a model's is not known (a pose matrix): CMU's at 60 Hz
+DEFAULT_RATE = 60.0
+#: the ``pace`` counted as motion come to rest in `near_and_pace`'s score
+AT_REST = 1e-6
+#: a ``pace`` below this is frozen (issue 31)
+FROZEN = 0.25
+#: issue 31's "good" generation: ``near`` at most `NEAR_GOOD`, ``pace`` within
+#: ``[1/PACE_GOOD, PACE_GOOD]`` (`near_and_pace`'s ``generation`` is then at most 1)
+NEAR_GOOD, PACE_GOOD = 2.0, 4 / 3
 
 
 def frame_errors(predicted: np.ndarray, actual: np.ndarray) -> np.ndarray:
@@ -122,12 +130,23 @@ def fill_error(fill, Y: np.ndarray, gap: int) -> float:
     return float(np.mean(errors))
 
 
-def frame_steps(P: np.ndarray) -> np.ndarray:
-    """Frame-to-frame distances ``(T - 1,)`` of poses ``P (T, D)``."""
-    return np.linalg.norm(np.diff(P, axis=0), axis=1)
+def frame_steps(P: np.ndarray, stride: int = 1) -> np.ndarray:
+    """Distances ``(T - stride,)`` between the poses of ``P (T, D)`` ``stride`` frames apart."""
+    P = np.asarray(P)
+    n = max(len(P) - stride, 0)
+    return np.linalg.norm(P[stride : stride + n] - P[:n], axis=1)
 
 
-#: entries of the generated-by-training distance matrix `near_and_motion` holds at a time
+def stride(rate: float | None = None) -> int:
+    """The frames `pace` looks across at ``rate`` frames per second: ``round(0.1 s x rate)``,
+    at least 1 (`DEFAULT_RATE` when None)."""
+    rate = DEFAULT_RATE if rate is None else float(rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise InputError(f"rate: expected a positive frame rate in frames per second, got {rate}")
+    return max(1, round(PACE_SECONDS * rate))
+
+
+#: entries of the generated-by-training distance matrix `nearest_distances` holds at a time
 DISTANCE_BLOCK = 1 << 22
 
 
@@ -144,25 +163,81 @@ def nearest_distances(P: np.ndarray, Y: np.ndarray) -> np.ndarray:
     return np.concatenate(out)
 
 
-def near_and_motion(
-    generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray]
-) -> dict[str, float]:
-    """``near``, ``motion`` and ``generation`` (module docstring) of poses ``generated (n, D)``
-    against training poses ``Y (T, D)``, or a list of training sequences (their frame-to-frame
-    distances taken within each, none across the joins)."""
+def pace(
+    generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray], rate: float | None = None
+) -> float:
+    """How fast poses ``generated (n, D)`` move against training poses ``Y (T, D)`` (or a list
+    of training sequences): the mean distance between generated poses `stride` frames apart
+    (0.1 s at ``rate``, `DEFAULT_RATE` when None) over the same mean within each training
+    sequence (none across their joins). 1: the training motion's pace; 0: at rest."""
+    k = stride(rate)
+    sequences = as_sequences(Y, "Y", finite=False)
+    training = np.concatenate([frame_steps(y, k) for y in sequences])
+    moved = frame_steps(generated, k)
+    if not len(training) or not len(moved):
+        raise InputError(
+            f"pace: compares poses {k} frames apart; got {len(generated)} generated frames and "
+            f"training sequences of {', '.join(str(len(y)) for y in sequences)}: give more frames"
+        )
+    return float(np.mean(moved) / np.mean(training))
+
+
+def near(generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray]) -> float:
+    """How close poses ``generated (n, D)`` stay to training poses ``Y (T, D)`` (or a list of
+    training sequences): the median distance to the nearest training pose over the median
+    training frame-to-frame distance (taken within each sequence). 0: on the data."""
     sequences = as_sequences(Y, "Y", finite=False)
     steps = np.concatenate([frame_steps(y) for y in sequences])
     nearest = nearest_distances(np.asarray(generated), np.concatenate(sequences))
-    near = float(np.median(nearest) / np.median(steps))
-    motion = float(np.mean(frame_steps(generated)) / np.mean(steps))
-    spread = abs(math.log(max(motion, FROZEN))) / math.log(MOTION_GOOD)
-    return {"near": near, "motion": motion, "generation": max(near / NEAR_GOOD, spread)}
+    return float(np.median(nearest) / np.median(steps))
 
 
-def reconstructed_training(model) -> list[np.ndarray]:
-    """The map's mean at each training sequence's latents, ``(T_i, D)`` each: the model's own
-    reconstruction of its training motion (the reference of ``own``)."""
-    return [np.asarray(model.reconstruct(X)[0]) for X in model.X_]
+def near_and_pace(
+    generated: np.ndarray, Y: np.ndarray | Sequence[np.ndarray], rate: float | None = None
+) -> dict[str, float]:
+    """`near`, `pace` and their score ``generation`` (module docstring) of poses
+    ``generated (n, D)`` against training poses ``Y`` (one array or a list of sequences)."""
+    n, p = near(generated, Y), pace(generated, Y, rate)
+    spread = abs(math.log(max(p, AT_REST))) / math.log(PACE_GOOD)
+    return {"near": n, "pace": p, "generation": max(n / NEAR_GOOD, spread)}
+
+
+def good(figures: dict[str, float]) -> bool:
+    """Issue 31's good generation: `near_and_pace`'s ``near`` at most `NEAR_GOOD` and
+    ``pace`` within ``[1/PACE_GOOD, PACE_GOOD]``."""
+    return figures["near"] <= NEAR_GOOD and 1 / PACE_GOOD <= figures["pace"] <= PACE_GOOD
+
+
+@compute
+def training_poses(state) -> list[np.ndarray]:
+    """The training poses of a `gpdm.state.FittedState` in data units, ``(T_i, D)`` per
+    sequence, a missing frame's pose the map's mean at its latent point: what a generation
+    is measured against."""
+    out = []
+    for j, (Y, X) in enumerate(zip(state.Y, state.X, strict=True)):
+        poses = np.asarray(Y) + state.mean
+        if state.missing is not None and state.missing[j].any():
+            filled = np.asarray(reconstruct_jit(state.predictor, np.asarray(X))[0])
+            poses = np.where(state.missing[j][:, None], filled, poses)
+        out.append(poses)
+    return out
+
+
+#: issue 31's motion that rests at its end: over its last `REST_SECONDS` it moves at under
+#: `REST_PACE` of its own pace (`local_pace`)
+REST_SECONDS, REST_PACE = 0.3, 0.5
+
+
+def local_pace(y: np.ndarray, t: int, rate: float | None = None) -> float:
+    """How fast the training poses ``y (T, D)`` move around frame ``t``: the mean distance
+    between poses `stride` frames apart within the `REST_SECONDS` of frames around ``t`` (the
+    window kept inside the sequence at its ends), over that mean over all of ``y``. A motion
+    rests at its end when this is under `REST_PACE` at its last frame (a golf swing ends
+    standing)."""
+    k = stride(rate)
+    width = max(k + 1, round(REST_SECONDS * (DEFAULT_RATE if rate is None else rate)))
+    low = min(max(t - width // 2, 0), max(len(y) - width, 0))
+    return float(np.mean(frame_steps(y[low : low + width], k)) / np.mean(frame_steps(y, k)))
 
 
 def mean_generation(model, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500) -> np.ndarray:
@@ -178,6 +253,8 @@ def generation_measure(
     x_start: np.ndarray,
     n_steps: int = 1000,
     tail: int = 500,
+    rate: float | None = None,
 ) -> dict[str, float]:
-    """`near_and_motion` of `mean_generation` against poses ``Y`` (one array or a list)."""
-    return near_and_motion(mean_generation(model, x_start, n_steps, tail), Y)
+    """`near_and_pace` of `mean_generation` against poses ``Y`` (one array or a list) at
+    ``rate`` frames per second."""
+    return near_and_pace(mean_generation(model, x_start, n_steps, tail), Y, rate)

@@ -49,6 +49,7 @@ from .scores import (
     forecast_error,
     forecast_starts,
     generation_measure,
+    stride,
 )
 from .settings import Settings
 from .validate import as_sequences, check_count
@@ -116,6 +117,7 @@ class Scoring:
     horizon: int = 8
     window: int = 10
     gap: int | None = None
+    rate: float | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -123,8 +125,8 @@ class Scoring:
 
     @property
     def columns(self) -> tuple[str, ...]:
-        """The record's score columns: the names, ``generation``'s ``near`` and ``motion``."""
-        extra = {"generation": ("generation", "near", "motion")}
+        """The record's score columns: the names, ``generation``'s ``near`` and ``pace``."""
+        extra = {"generation": ("generation", "near", "pace")}
         return tuple(c for n in self.names for c in extra.get(n, (n,)))
 
     def gap_for(self, split: Split) -> int:
@@ -149,7 +151,9 @@ def _function_name(fn) -> str:
     return getattr(fn, "__name__", type(fn).__name__)
 
 
-def _checked_scoring(score, horizon: int, window: int, gap: int | None) -> Scoring:
+def _checked_scoring(
+    score, horizon: int, window: int, gap: int | None, rate: float | None = None
+) -> Scoring:
     given = (score,) if isinstance(score, str) or callable(score) else tuple(score)
     if not given:
         raise InputError(f"score: expected a score name ({', '.join(SCORES)}) or a function")
@@ -162,7 +166,9 @@ def _checked_scoring(score, horizon: int, window: int, gap: int | None) -> Scori
         if not isinstance(s, str) and not callable(s):
             raise InputError(f"score: expected a name or a function, got {s!r}")
     gap = None if gap is None else check_count(gap, "gap")
-    return Scoring(given, check_count(horizon, "horizon"), check_count(window, "window"), gap)
+    if rate is not None:
+        stride(rate)  # checks it
+    return Scoring(given, check_count(horizon, "horizon"), check_count(window, "window"), gap, rate)
 
 
 def expand_grid(grid: Mapping[str, Sequence] | Sequence[Mapping[str, Sequence]]) -> list[dict]:
@@ -232,7 +238,10 @@ def _scores(model: GPDM, split: Split, scoring: Scoring) -> dict[str, float]:
             errors = [fill_error(model.fill_missing, S, gap) for S in split.held_out]
             out[name] = float(np.mean(errors))
         elif name == "generation":
-            runs = [generation_measure(model, split.train, X[-model.order :]) for X in model.X_]
+            runs = [
+                generation_measure(model, split.train, X[-model.order :], rate=scoring.rate)
+                for X in model.X_
+            ]
             out.update({k: float(np.mean([r[k] for r in runs])) for k in runs[0]})
         else:
             out[name] = float(score(model, list(split.held_out)))
@@ -506,6 +515,7 @@ def search(
     horizon: int = 8,
     window: int = 10,
     gap: int | None = None,
+    rate: float | None = None,
     settings: Mapping | None = None,
     n_jobs: int = 1,
     scheduler=None,
@@ -525,9 +535,12 @@ def search(
         score: ``"forecast"`` (RMS error of the pose ``horizon`` frames ahead, from windows
             of ``window`` frames), ``"fill"`` (gaps of ``gap`` frames, default 62% of the
             shortest held-out segment, at up to 12 places), ``"generation"`` (1000 steps of
-            mean-prediction from each training sequence's end: ``max(near/2, |ln motion| /
-            ln(4/3))``, at most 1 when good), a function ``(model, held-out sequences) ->
-            float``, or a list of them: all are computed, the first ranks (lower is better).
+            mean-prediction from each training sequence's end, the last 500 scored by
+            `gpdm.scores.near_and_pace`: ``max(near/2, |ln pace| / ln(4/3))``, at most 1 when
+            good), a function ``(model, held-out sequences) -> float``, or a list of them:
+            all are computed, the first ranks (lower is better).
+        rate: the data's frames per second, for ``"generation"``'s pace over 0.1 s (None:
+            `gpdm.scores.DEFAULT_RATE`).
         settings: settings common to every grid point (e.g. ``{"max_iter": 300}``); the
             grid's values replace them.
         n_jobs: local worker processes (1 = this process, -1 = one per core).
@@ -543,7 +556,7 @@ def search(
         a value the model rejects or a score that does not apply is an `InputError`.
     """
     split = split_data(Y, validation)
-    scoring = _checked_scoring(score, horizon, window, gap)
+    scoring = _checked_scoring(score, horizon, window, gap, rate)
     base = dict(settings or {})
     combos = expand_grid(grid)
     check_grid(combos, base, split.train[0].shape[1], scoring)

@@ -74,6 +74,13 @@ FTOL, WELL_POSED_FTOL = 1e-10, 1e-8
 #: (the walks of ``benchmarks/generation.py`` in 155-351 iterations, up to 2750 with free
 #: latents), so its budget is only a guard; the others have no finite optimum and run to it
 MAX_ITER, WELL_POSED_MAX_ITER = 1000, 5000
+#: the candidates of ``dynamics_choice`` under ``"well_posed"``, in the order ``"auto"`` tries
+#: them (`gpdm.choice`), with the α each holds for first-order linear+RBF dynamics (None:
+#: learned), in the well-posed learning's unit-scale latents: ``"held"`` TPAMI's fixed values
+#: with the noise precision 1e4 (a dynamics noise std of 0.01, a few percent of a latent
+#: step), ``"tpami"`` TPAMI's own (1e6)
+HELD_ALPHA = {"learned": None, "held": (*TPAMI_ALPHA[:3], 1e4), "tpami": TPAMI_ALPHA}
+DYNAMICS_CHOICES = ("auto", *HELD_ALPHA)
 
 
 def _optional_tuple(value):
@@ -121,6 +128,7 @@ class Settings:
     two_stage_iterations: int = TWO_STAGE_ITERATIONS
     dynamics_floor: float = DYNAMICS_FLOOR
     map_floor: float = MAP_FLOOR
+    dynamics_choice: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("fix_dynamics", "alpha_init", "beta_init", "hyper_bounds"):
@@ -150,6 +158,8 @@ class Settings:
             check_choice(self.back_constraint, BACK_CONSTRAINTS, "back_constraint")
         if self.constant_channels is not None:
             check_choice(self.constant_channels, CONSTANT_CHANNELS, "constant_channels")
+        if self.dynamics_choice is not None:
+            check_choice(self.dynamics_choice, DYNAMICS_CHOICES, "dynamics_choice")
         check_count(self.w_every, "w_every")
         check_count(self.seed, "seed", least=0)
         if self.max_iter is not None:
@@ -222,6 +232,21 @@ class Settings:
         return self.method in ("well_posed", "two_stage")
 
     @property
+    def candidates(self) -> tuple[str, ...]:
+        """The ``dynamics_choice`` candidates a fit tries, in order (`gpdm.choice`): under
+        ``"well_posed"`` with first-order linear+RBF dynamics (where `HELD_ALPHA` is defined),
+        all of `HELD_ALPHA` for ``"auto"`` (the default) or the one named; else
+        ``("learned",)`` (α as the learning treats it)."""
+        choice = self.dynamics_choice or "auto"
+        if self.method != "well_posed" or not self._holds_tpami_kernel():
+            return ("learned",)
+        return tuple(HELD_ALPHA) if choice == "auto" else (choice,)
+
+    def _holds_tpami_kernel(self) -> bool:
+        kernel = self.kernel
+        return kernel is not None and kernel.name == "linear+rbf" and kernel.n_alpha == 4
+
+    @property
     def method(self) -> str:
         """The learning method, ``learning`` or the one the options imply (module docstring)."""
         return self._learning_parts()[0]
@@ -270,6 +295,18 @@ class Settings:
                 "samples every latent point freely; leave back_constraint unset or use another "
                 "learning"
             )
+        if self.dynamics_choice is not None and method != "well_posed":
+            raise InputError(
+                f"dynamics_choice belongs to learning='well_posed', not {method!r}; drop "
+                "dynamics_choice or set learning='well_posed'"
+            )
+        if HELD_ALPHA.get(self.dynamics_choice) and not self._holds_tpami_kernel():
+            raise InputError(
+                f"dynamics_choice={self.dynamics_choice!r} holds α at values defined for "
+                "first-order linear+RBF "
+                f"dynamics, not {self.dynamics!r} (order {self.order}{', ard' if self.ard else ''}"
+                "); use dynamics_choice='learned', or learning='fixed' with fix_dynamics"
+            )
         if given_fixed and method != "fixed":
             raise InputError(
                 f"fix_dynamics belongs to learning='fixed', not {method!r}; drop fix_dynamics "
@@ -285,6 +322,8 @@ class Settings:
         held = None
         if method == "fixed":
             held = self._held_alpha(kernel)
+        elif method == "well_posed" and HELD_ALPHA.get(self.dynamics_choice):
+            held = HELD_ALPHA[self.dynamics_choice]
         return method, balance, held
 
     def _held_alpha(self, kernel: DynamicsKernel) -> tuple[float, ...]:
@@ -357,7 +396,8 @@ class Settings:
         Sparse models saved before ``sparse_method`` existed learned with Titsias's bound.
         Files that stored ``learning`` as None were written when the default learning was
         ``"map"``, and load as such; files without ``back_constraint`` learned free latents, and
-        files without ``constant_channels`` counted every channel.
+        files without ``constant_channels`` counted every channel, and well-posed files without
+        ``dynamics_choice`` learned α.
         """
         if not isinstance(data, dict):
             raise InputError(f"settings: expected a JSON object, got {type(data).__name__}")
@@ -370,6 +410,8 @@ class Settings:
             values["back_constraint"] = "none"
         if "constant_channels" not in values:  # written before it existed: every channel
             values["constant_channels"] = "keep"
+        if "dynamics_choice" not in values and values.get("learning") == "well_posed":
+            values["dynamics_choice"] = "learned"  # written before the choice: α learned
         if values.get("inducing") is not None and "sparse_method" not in values:
             values["sparse_method"] = "vfe"
         return settings_from(values)

@@ -108,6 +108,9 @@ class FitInfo:
         n_iter, n_eval: optimiser iterations and objective evaluations (None when not fitted).
         converged: whether the optimiser met its tolerances (None when not fitted).
         message: the optimiser's message (None when not fitted).
+        choice: the candidates of ``dynamics_choice="auto"`` with their generation scores,
+            ``(("learned", score), ...)`` in the order fitted (`gpdm.choice`; the state's settings
+            name the one kept), or None when no choice was made.
     """
 
     value: float
@@ -116,6 +119,7 @@ class FitInfo:
     n_eval: int | None = None
     converged: bool | None = None
     message: str | None = None
+    choice: tuple[tuple[str, float], ...] | None = None
 
 
 @dataclass(frozen=True, eq=False)
