@@ -512,7 +512,7 @@ def test_generation_check_says_where_the_training_motion_rests(work):
     away = R + 1e3 * np.abs(R).max()
     _, warning = report.generation_check(model, [away, still_end], rest)
     assert warning.startswith("the generated motion comes to rest")
-    t = len(R) - 21  # the first of the held frames
+    t = len(R) - 1  # the last of the held frames, all equally near
     there = scores.local_pace(still_end, t)
     assert there < scores.REST_PACE
     expected = f"It ends near frame {t} of training sequence 2, where the training motion"
@@ -692,6 +692,8 @@ def test_fit_with_a_gap_then_fill_it(work, capsys):
         "10:16",
         "--bounds",
         "1e-6:1e4",
+        "--dynamics-choice",
+        "learned",  # every α learned, inside the box
         "--max-iter",
         "20",
         "-o",

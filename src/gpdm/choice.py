@@ -28,6 +28,7 @@ import numpy as np
 
 from .fit import learn
 from .predict import reconstruct_jit, simulate_jit
+from .runtime import compute
 from .scores import near_and_pace, stride, training_poses
 from .settings import Settings
 from .state import FittedState
@@ -68,8 +69,11 @@ def learn_choosing(
     tried: list[tuple[str, float]] = []
     kept = None
     for name in candidates:
+        named = (
+            settings.replace(dynamics_choice=name) if settings.method == "well_posed" else settings
+        )
         state = learn(
-            settings.replace(dynamics_choice=name),
+            named,
             Ys,
             masks,
             X_init=X_init,
@@ -86,6 +90,7 @@ def learn_choosing(
     return dataclasses.replace(kept, fit=dataclasses.replace(kept.fit, choice=tuple(tried)))
 
 
+@compute
 def generation_score(state: FittedState) -> float:
     """The mean over ``state``'s training sequences of the score ``generation`` of
     `gpdm.scores.near_and_pace` (lower is better; infinite where it cannot be measured) of the

@@ -27,8 +27,9 @@ time); 4 adds the setting ``inducing`` and the inducing inputs of a sparse model
 generation scores (`gpdm.choice`; ``[[name, score or null], ...]``, null for an infinite
 score, or null when no choice was made). Files are written in version 5; a reader of version
 4 or older refuses them with a request to upgrade. Versions 1 to 4 still load (1 to 3 as
-exact models): their missing settings take today's defaults and their learning follows from their ``balance`` and ``fix_dynamics``
-(`Settings.from_json`); a version-1 file's encoder is ``"euler"``.
+exact models): their missing settings take today's defaults and their learning follows from
+their ``balance`` and ``fix_dynamics`` (`Settings.from_json`); a version-1 file's encoder is
+``"euler"``.
 
 Arrays are stored bit for bit, so a loaded model's `GPDM.neg_log_posterior` equals the saved
 one's exactly. Saving and loading work on `gpdm.state.FittedState` (``GPDM.save`` and

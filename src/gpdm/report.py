@@ -129,10 +129,11 @@ def _choice_line(state) -> str:
 
 
 def _nearest_frame(reference: list[np.ndarray], pose: np.ndarray) -> tuple[int, int]:
-    """``(j, t)``: the frame ``t`` of ``reference[j]`` nearest ``pose (D,)``."""
+    """``(j, t)``: the frame ``t`` of ``reference[j]`` nearest ``pose (D,)``, the last of
+    equally near ones (a motion that ends held rests at its last frame)."""
     distances = [np.sum((R - pose) ** 2, axis=1) for R in reference]
     j = int(np.argmin([d.min() for d in distances]))
-    return j, int(np.argmin(distances[j]))
+    return j, len(distances[j]) - 1 - int(np.argmin(distances[j][::-1]))
 
 
 BETA_NAMES = ("scale", "inverse width", "noise precision")
