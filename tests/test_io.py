@@ -123,7 +123,7 @@ def test_file_is_a_zip_of_json_and_plain_npy_arrays(tmp_path, walk_model):
     assert {"alpha.npy", "beta.npy", "w.npy", "Y/0.npy", "X/0.npy", "encoder/mean.npy"} <= set(
         names
     )
-    assert meta["format"] == "gpdm-model" and meta["format_version"] == FORMAT_VERSION == 4
+    assert meta["format"] == "gpdm-model" and meta["format_version"] == FORMAT_VERSION == 5
     assert meta["gpdm_version"] == gpdm.__version__
     assert meta["settings"]["dynamics"] == "linear+rbf"
     assert meta["encoder"]["preset"] == "wang50" and meta["encoder"]["root_rotation"] == "euler"
@@ -246,6 +246,32 @@ def test_newer_format_version(tmp_path, saved):
         load_model(newer)
 
 
+def test_a_version_4_file_loads_and_predicts_as_it_did(tmp_path, saved):
+    """Written before the dynamics choice: no ``dynamics_choice`` setting and no
+    ``fit.choice``; a well-posed one learned α, and loads as that."""
+    old = tmp_path / "v4.gpdm"
+
+    def as_version_4(meta):
+        meta["format_version"] = 4
+        del meta["settings"]["dynamics_choice"], meta["fit"]["choice"]
+
+    _rewrite(saved, old, as_version_4)
+    now, then = load_model(saved).state, load_model(old).state
+    assert then.settings.dynamics_choice == (
+        "learned" if then.settings.method == "well_posed" else None
+    )
+    assert then.fit.choice is None
+    assert then.neg_log_posterior() == now.neg_log_posterior()
+    X = now.X[0][-1:]
+    a, b = (gpdm.GPDM.from_fitted(s) for s in (now, then))
+    np.testing.assert_array_equal(a.simulate(X, 20), b.simulate(X, 20))
+    np.testing.assert_array_equal(a.reconstruct(X)[0], b.reconstruct(X)[0])
+    with_choice = tmp_path / "v4-choice.gpdm"
+    _rewrite(saved, with_choice, lambda m: m.update(format_version=4))
+    with pytest.raises(ModelFileError, match=r'unknown field "fit\.choice"'):
+        load_model(with_choice)
+
+
 @pytest.mark.parametrize(
     ("edit", "drop", "message"),
     [
@@ -359,7 +385,7 @@ def test_rotvec_encoder_round_trips(tmp_path, turning_walk):
     save_model(path, model, encoder)
     with zipfile.ZipFile(path) as archive:
         meta = json.loads(archive.read("gpdm.json"))
-    assert meta["format_version"] == 4 == FORMAT_VERSION
+    assert meta["format_version"] == 5 == FORMAT_VERSION
     assert meta["encoder"]["root_rotation"] == "rotvec"
     loaded = load_model(path).encoder
     assert loaded.root_rotation == "rotvec"
@@ -393,6 +419,7 @@ OLD_SETTINGS = dict(
 def _as_version_1(meta, **settings):
     meta["encoder"].pop("root_rotation")
     meta["fit"].pop("scale")
+    meta["fit"].pop("choice")
     meta.update(format_version=1, settings={**OLD_SETTINGS, **settings})
 
 

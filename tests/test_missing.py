@@ -100,12 +100,15 @@ def test_fill_beats_spline_on_a_20_frame_gap_and_keeps_observed_frames():
 def test_two_stage_learning_holds_the_first_stages_hyperparameters():
     Y = loop_sequence(40, 6)
     mask = _gap(40, 12, 18)  # longer than TWO_STAGE_GAP: two stages by default
-    model = gpdm.GPDM().fit(Y, missing=mask, max_iter=60)
-    first = gpdm.GPDM(two_stage_gaps=False).fit(Y[::2], missing=mask[::2], max_iter=60)
+    learn_alpha = {"dynamics_choice": "learned"}  # α learned in every fit, so the stages decide it
+    model = gpdm.GPDM(**learn_alpha).fit(Y, missing=mask, max_iter=60)
+    first = gpdm.GPDM(two_stage_gaps=False, **learn_alpha).fit(
+        Y[::2], missing=mask[::2], max_iter=60
+    )
     for held, learned in [(model.alpha_, first.alpha_), (model.beta_, first.beta_)]:
         np.testing.assert_array_equal(held, learned)
     np.testing.assert_allclose(model.w_, first.w_, rtol=1e-14)  # through the units: rounding
-    one = gpdm.GPDM(two_stage_gaps=False).fit(Y, missing=mask, max_iter=60)
+    one = gpdm.GPDM(two_stage_gaps=False, **learn_alpha).fit(Y, missing=mask, max_iter=60)
     assert not np.array_equal(one.alpha_, model.alpha_)
 
 

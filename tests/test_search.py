@@ -430,7 +430,7 @@ def test_gpdm_search_writes_its_tables_plot_and_best_model(walks, tmp_path, caps
         "search.jsonl",
     ]
     rows = (out / "results.csv").read_text().splitlines()
-    assert rows[0].startswith("latent_dim,generation,near,motion") and len(rows) == 3
+    assert rows[0].startswith("latent_dim,generation,near,pace") and len(rows) == 3
     encoder = gpdm.mocap.PoseEncoder(preset="nips62")
     motions = [gpdm.mocap.load_bvh(walks / f"w{s}.bvh") for s in (1, 2)]
     Ys = encoder.fit_transform(motions)

@@ -295,7 +295,7 @@ def test_a_sparse_model_round_trips_through_its_file(tmp_path, sparse_model):
 def test_an_older_reader_refuses_a_sparse_model_file(tmp_path, sparse_model, monkeypatch):
     sparse_model.save(tmp_path / "s.gpdm")
     monkeypatch.setattr(model_io, "FORMAT_VERSION", 3)
-    with pytest.raises(model_io.ModelFileError, match=r"format version 4.*Upgrade gpdm"):
+    with pytest.raises(model_io.ModelFileError, match=r"format version 5.*Upgrade gpdm"):
         model_io.load_model(tmp_path / "s.gpdm")
 
 

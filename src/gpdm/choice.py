@@ -32,11 +32,13 @@ from .runtime import compute
 from .scores import near_and_pace, stride, training_poses
 from .settings import Settings
 from .state import FittedState
+from .validate import check_frames
 
 #: the check's generation: mean-predict this many points and score the last `TAIL` (issue 31)
 N_STEPS, TAIL = 1000, 500
-#: the fewest frames of each training sequence for the check: two pace strides (0.2 s)
-MIN_FRAMES = 2 * stride()
+#: the fewest frames of each training sequence for the check: one pair of frames a pace stride
+#: (0.1 s at `gpdm.scores.DEFAULT_RATE`) apart
+MIN_FRAMES = stride() + 1
 
 
 class ChoiceWarning(UserWarning):
@@ -56,6 +58,7 @@ def learn_choosing(
     Args and errors as `gpdm.fit.learn`; a single candidate is learned as it is.
     """
     candidates = settings.candidates
+    check_frames(Ys, settings.order if settings.dynamics is not None else 0, "Y")
     if len(candidates) > 1 and min(len(Y) for Y in Ys) < MIN_FRAMES:
         warnings.warn(
             f"dynamics_choice='auto': a sequence of {min(len(Y) for Y in Ys)} frames is too "

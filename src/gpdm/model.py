@@ -82,6 +82,13 @@ class GPDM:
         dynamics_floor, map_floor: for ``"well_posed"``, the floors of the dynamics noise
             std (a fraction of the mean latent step) and of the map noise std (a fraction of
             the standardised signal).
+        dynamics_choice: for ``"well_posed"``, ``"learned"`` (α learned), ``"held"`` or
+            ``"tpami"`` (α held at a small dynamics noise, `gpdm.settings.HELD_ALPHA`), or
+            None / ``"auto"``: fit them in that order and keep the first whose mean-prediction
+            from each sequence's last frame is good by issue 31's measure, else the best
+            (`gpdm.choice`; the kept one is ``state_.settings.dynamics_choice``, the scores
+            ``state_.fit.choice``). Candidates other than ``"learned"`` exist for first-order
+            linear+RBF dynamics.
         two_stage_samples, two_stage_iterations: for ``"two_stage"``, TPAMI's R and I.
         balance: for ``"balanced"``, the factor on the dynamics term (default ``"auto"`` = D/d).
         fix_dynamics: for ``"fixed"``, the α values to hold (paper order; default TPAMI's
