@@ -16,10 +16,13 @@ converged, whether a learned hyperparameter ended at the box, its seconds and it
 for the default which dynamics its choice kept (`gpdm.choice`).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/generation.py [--walks walks|runs|07_01,35_01]
-        [--learnings map,balanced,fixed,default] [--max-iter N]
+        [--learnings map,balanced,fixed,default] [--max-iter N] [--subsample K] [--frames N]
 
 ``--walks runs`` measures the ten run/jog trials of subject 35 (35_17-35_26, the CMU index's
-"run/jog"), periodic motions of one to two strides each.
+"run/jog"), periodic motions of one to two strides each. ``--subsample 4`` (30 Hz) or ``1``
+(120 Hz) and ``--frames N`` (N frames from the middle of each trial) make motions that are not
+the shared files as they are (other rates, shorter stretches), for a check of the default
+beyond the motions it was measured on; pace is always over 0.1 s at the rate used.
 
 Baselines of the same measure, on the training motion itself: ``repeat`` (the last pose held:
 pace 0) and ``loop`` (the training frames replayed from the start: near 0, pace 1 but for the
@@ -53,15 +56,20 @@ RUNS = tuple(f"35_{i}" for i in range(17, 27))
 N_STEPS, TAIL = 1000, 500
 
 
-#: the frame rate of `load_walk`'s poses
-RATE = 60.0
+#: the frame rate of the CMU files
+CMU_RATE = 120.0
 
 
-def load_walk(trial: str) -> np.ndarray:
-    """CMU ``trial`` at `RATE` (60 Hz), encoded as ``nips62``: ``Y (T, 62)``."""
+def load_walk(trial: str, subsample: int = 2, frames: int | None = None) -> np.ndarray:
+    """CMU ``trial`` at ``CMU_RATE / subsample`` (60 Hz by default), encoded as ``nips62``:
+    ``Y (T, 62)``; with ``frames``, that many from the middle of the trial."""
     subject = trial.split("_")[0]
     motion = gpdm.mocap.load_amc(CMU / subject / f"{subject}.asf", CMU / subject / f"{trial}.amc")
-    return gpdm.mocap.PoseEncoder(preset="nips62").fit_transform(motion.subsample(2))
+    Y = gpdm.mocap.PoseEncoder(preset="nips62").fit_transform(motion.subsample(subsample))
+    if frames is None or frames >= len(Y):
+        return Y
+    first = (len(Y) - frames) // 2
+    return Y[first : first + frames]
 
 
 def at_box(model: gpdm.GPDM) -> list[str]:
@@ -74,8 +82,8 @@ def at_box(model: gpdm.GPDM) -> list[str]:
     return [n for n, v in zip(names, values) if v <= low * 1.001 or v >= high / 1.001]
 
 
-def run(trial: str, learning: str, max_iter: int | None) -> dict:
-    Y = load_walk(trial)
+def run(trial: str, learning: str, max_iter: int | None, subsample: int, frames) -> dict:
+    Y, rate = load_walk(trial, subsample, frames), CMU_RATE / subsample
     settings = {} if learning == "default" else {"learning": learning}
     if max_iter is not None:
         settings["max_iter"] = max_iter
@@ -86,7 +94,7 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
     seconds = time.perf_counter() - start
     generated = mean_generation(model, model.X_[0][-1], N_STEPS, TAIL)
     return {
-        **near_and_pace(generated, Y, RATE),
+        **near_and_pace(generated, Y, rate),
         "choice": model.state_.settings.dynamics_choice,
         "converged": bool(model.converged_),
         "at_box": at_box(model),
@@ -96,11 +104,11 @@ def run(trial: str, learning: str, max_iter: int | None) -> dict:
     }
 
 
-def baselines(trial: str) -> dict[str, dict[str, float]]:
-    Y = load_walk(trial)
+def baselines(trial: str, subsample: int, frames) -> dict[str, dict[str, float]]:
+    Y, rate = load_walk(trial, subsample, frames), CMU_RATE / subsample
     loop = np.concatenate([Y] * (-(-N_STEPS // len(Y))))[N_STEPS - TAIL : N_STEPS]
     repeat = np.repeat(Y[-1:], TAIL, axis=0)
-    return {"repeat": near_and_pace(repeat, Y, RATE), "loop": near_and_pace(loop, Y, RATE)}
+    return {"repeat": near_and_pace(repeat, Y, rate), "loop": near_and_pace(loop, Y, rate)}
 
 
 def main() -> None:
@@ -110,6 +118,12 @@ def main() -> None:
     )
     parser.add_argument("--learnings", default=",".join((*LEARNINGS, "default")))
     parser.add_argument("--max-iter", type=int, default=None, help="default: the setting's")
+    parser.add_argument(
+        "--subsample", type=int, default=2, help="keep every K-th frame of 120 Hz (default 2)"
+    )
+    parser.add_argument(
+        "--frames", type=int, default=None, help="fit only this many frames from each middle"
+    )
     args = parser.parse_args()
     learnings = args.learnings.split(",")
     print("| walk | frames | " + " | ".join(learnings) + " | repeat | loop |")
@@ -119,7 +133,7 @@ def main() -> None:
     for trial in walks:
         cells, frames = [], 0
         for learning in learnings:
-            r = run(trial, learning, args.max_iter)
+            r = run(trial, learning, args.max_iter, args.subsample, args.frames)
             frames = r["frames"]
             totals[learning] += good(r)
             frozen[learning] += r["pace"] < FROZEN
@@ -131,7 +145,7 @@ def main() -> None:
                 f"({r['choice'] + '; ' if r['choice'] else ''}{r['seconds']:.0f} s, "
                 f"{r['n_iter']} it{flags})"
             )
-        base = baselines(trial)
+        base = baselines(trial, args.subsample, args.frames)
         cells += [f"{b['near']:.2f} / {b['pace']:.2f}" for b in base.values()]
         print(f"| {trial} | {frames} | " + " | ".join(cells) + " |", flush=True)
     print()

@@ -785,6 +785,7 @@ def tpami_section(t: dict) -> list[str]:
             for n in names
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += _unidentified_width(learnings, missing_walker)
     columns = [*names, "KNN-15", "spline"]
     errors = {n: learnings[n]["fill"] for n in names} | base
     lines += [
@@ -814,6 +815,31 @@ def tpami_section(t: dict) -> list[str]:
         "",
     ]
     return lines
+
+
+def _unidentified_width(learnings: dict, missing_walker: list[str]) -> list[str]:
+    """Why a CLS(α) is the box's: the learnings whose RBF scale α1 and width α2 both ended
+    at the box (the RBF switched off, its width then unidentified), beside TPAMI's."""
+    off = [n for n, r in learnings.items() if {"alpha1", "alpha2"} <= set(r["at_box"])]
+    if not off:
+        return []
+    paper = PAPER["tpami_table1"]
+    ours = ", ".join(f"{learnings[n]['cls_alpha']:.3g}" for n in off)
+    theirs = ", ".join(f"{paper[n]['cls_alpha']:g}" for n in off if n in paper)
+    return [
+        "",
+        f"For {listing(off)}, α1 and α2 both ended at the box, so CLS(α) = {ours} is "
+        "1/√α2 at the box's lower end, not an estimate. With the RBF's scale α1 at the box the "
+        "dynamics are linear plus noise; the likelihood then no longer depends on the RBF's "
+        "inverse width α2, while the improper 1/θ prior of the published learnings "
+        "(−ln p(α2) = ln α2, the reference's) keeps lowering the objective as α2 falls, so α2 "
+        "runs to the box. The same prior pulls α1 down once the data do not need the RBF: the "
+        "Monte Carlo EM scores the dynamics on HMC samples of the latents, whose steps carry "
+        "the dynamics noise (SNR(α) above), and a linear map explains those as well. TPAMI's "
+        + (f"{theirs} " if theirs else "")
+        + f"came from a fit that kept its RBF (with {listing(missing_walker)} in its training "
+        "set); the well-posed learning's proper priors on ln α give its column a finite width.",
+    ]
 
 
 def tpami_prose(t: dict) -> list[str]:

@@ -47,6 +47,25 @@ def test_the_generation_score_is_the_measure_of_the_users_generation(Y):
     assert model.state_.fit.choice is None  # one candidate named: no choice made
 
 
+def test_a_motion_that_rests_at_its_end_may_rest(Y, monkeypatch):
+    """A generation that comes to rest near the data is good where the training motion itself
+    rests at its end (its last 0.3 s at under half its pace), and frozen elsewhere."""
+    held_end = np.vstack([Y, np.repeat(Y[-1:], 30, axis=0)])
+    assert scores.rests_at_end(held_end) and not scores.rests_at_end(Y)
+    for data, rests in [(held_end, True), (Y, False)]:
+        model = gpdm.GPDM(dynamics_choice="learned", max_iter=30).fit(data)
+        last = model.X_[0][-1]
+        monkeypatch.setattr(
+            choice, "simulate_jit", lambda p, s, start, n, last=last: np.tile(last, (n, 1))
+        )
+        still = np.repeat(model.reconstruct(last)[0][None], choice.TAIL, axis=0)
+        figures = scores.near_and_pace(still, data)
+        assert figures["pace"] == 0
+        expected = figures["near"] / 2 if rests else figures["generation"]
+        assert choice.generation_score(model.state_) == pytest.approx(expected)
+        monkeypatch.undo()
+
+
 @pytest.mark.parametrize(
     ("figures", "tried", "kept"),
     [
@@ -58,7 +77,7 @@ def test_the_generation_score_is_the_measure_of_the_users_generation(Y):
 )
 def test_auto_keeps_the_first_good_candidate_else_the_best(Y, monkeypatch, figures, tried, kept):
     given = iter(figures)
-    monkeypatch.setattr(choice, "generation_score", lambda state: next(given))
+    monkeypatch.setattr(choice, "generation_score", lambda state, rate: next(given))
     model = gpdm.GPDM(max_iter=20).fit(Y)
     assert [name for name, _ in model.state_.fit.choice] == tried
     assert [score for _, score in model.state_.fit.choice] == figures[: len(tried)]
@@ -70,16 +89,18 @@ def test_auto_keeps_the_first_good_candidate_else_the_best(Y, monkeypatch, figur
 
 
 def test_a_sequence_too_short_for_the_check_learns_alpha_with_a_warning(Y):
-    short = Y[: choice.MIN_FRAMES - 1]
-    with pytest.warns(choice.ChoiceWarning, match="too short to check how its generation"):
+    short = Y[:6]  # no two frames 0.1 s apart at 60 Hz
+    with pytest.warns(choice.ChoiceWarning, match=r"6 frames is too short .*at least 7 needed"):
         model = gpdm.GPDM(max_iter=10).fit([Y, short])
     assert model.state_.settings.dynamics_choice == "learned"
     assert model.state_.fit.choice is None
+    at_30_hz = gpdm.GPDM(max_iter=10).fit([Y, short], rate=30.0)  # 3 frames apart: no warning
+    assert at_30_hz.state_.fit.choice is not None
 
 
 def test_the_choice_is_saved_and_shown(Y, tmp_path, monkeypatch):
     given = iter([np.inf, 1.5, 0.7])
-    monkeypatch.setattr(choice, "generation_score", lambda state: next(given))
+    monkeypatch.setattr(choice, "generation_score", lambda state, rate: next(given))
     model = gpdm.GPDM(max_iter=15).fit(Y)
     path = tmp_path / "m.gpdm"
     model.save(path)

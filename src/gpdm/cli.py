@@ -419,15 +419,16 @@ def _fit_masks(specs: list[str] | None, Ys: list[np.ndarray], encoder) -> list[n
     return masks if encoder is None else [encoder.missing_frames(m) for m in masks]
 
 
-def run_fit(Ys: list[np.ndarray], *, missing=None, label: str = "gpdm fit", **settings):
-    """Fit a GPDM with ``settings`` and a progress bar on stderr; returns ``(model, seconds)``."""
+def run_fit(Ys: list[np.ndarray], *, missing=None, label: str = "gpdm fit", rate=None, **settings):
+    """Fit a GPDM with ``settings`` to data at ``rate`` frames per second (None: unknown) and a
+    progress bar on stderr; returns ``(model, seconds)``."""
     from .model import GPDM
 
     model = GPDM(**settings)
     bar = ProgressBar(model.settings().max_iterations, label)
     start = time.perf_counter()
     try:
-        model.fit(Ys, missing=missing, callback=bar)
+        model.fit(Ys, missing=missing, callback=bar, rate=rate)
     finally:
         bar.close()
     return model, time.perf_counter() - start
@@ -442,7 +443,8 @@ def _fit(args: argparse.Namespace) -> int:
     sources = _read_sources(motions, asf, args.subsample)
     Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
     masks = _fit_masks(args.missing, Ys, encoder)
-    model, seconds = run_fit(Ys, missing=masks, **_settings(args))
+    rate = sources[0].motion.fps if encoder is not None else None
+    model, seconds = run_fit(Ys, missing=masks, rate=rate, **_settings(args))
     save_model(out, model.state_, encoder, channels, extra={"subsample": args.subsample})
     print(report.fit_summary(model, Ys, seconds))
     print(f"wrote {out}; see it with: gpdm info {out}")
@@ -482,10 +484,8 @@ def _fit_each(args: argparse.Namespace) -> int:
     out = _output_folder(args.output, "gpdm fit-each")
     paths = [out / f"{Path(m).stem}.gpdm" for m in motions]
     _check_outputs(paths, motions, asf)
-    encoded = [
-        _encode([source], args.encoding, args.root_rotation)
-        for source in _read_sources(motions, asf, args.subsample)
-    ]
+    sources = _read_sources(motions, asf, args.subsample)
+    encoded = [_encode([source], args.encoding, args.root_rotation) for source in sources]
     bar = ProgressBar(len(paths), "gpdm fit-each", quantity="objective", early_stop=False)
     written: list[int] = []
 
@@ -502,6 +502,7 @@ def _fit_each(args: argparse.Namespace) -> int:
             n_jobs=args.jobs,
             scheduler=args.scheduler,
             done=done,
+            rate=sources[0].motion.fps if encoded[0][1] is not None else None,
         )
     finally:
         bar.close()
@@ -937,7 +938,9 @@ def _demo(args: argparse.Namespace) -> int:
     encoder = PoseEncoder(preset="nips62")
     Y = encoder.fit_transform(motion)
     print(f"gpdm demo: {description}, {Y.shape[0]} frames of {Y.shape[1]} channels")
-    model, seconds = run_fit([Y], max_iter=args.max_iter, seed=args.seed, label="gpdm demo")
+    model, seconds = run_fit(
+        [Y], max_iter=args.max_iter, seed=args.seed, label="gpdm demo", rate=motion.fps
+    )
     print(report.fit_summary(model, [Y], seconds))
     X_new = model.simulate(start_state(model.X_[0], "last", model.order), len(Y))
     Y_new, _ = model.reconstruct(X_new)

@@ -181,6 +181,7 @@ class GPDM:
         seed: int | None = None,
         progress: bool = False,
         callback: Callable[[int, float], object] | None = None,
+        rate: float | None = None,
     ) -> GPDM:
         """Learn the model from one sequence ``(T, D)`` or a list of them.
 
@@ -205,6 +206,8 @@ class GPDM:
             max_iter, seed: override those settings for this fit (the state records them).
             progress: show a progress bar with the objective on stderr as it runs.
             callback: ``callback(iteration, value)`` after each iteration; return True to stop.
+            rate: the frames per second of ``Y``, for the dynamics choice's pace over 0.1 s
+                (`gpdm.choice`; None: `gpdm.scores.DEFAULT_RATE`, 60 Hz).
 
         Returns:
             self, with the attributes listed in the class docstring.
@@ -214,7 +217,7 @@ class GPDM:
         Ys, masks = with_masks(Y, missing, "Y")
         masks = _widened(masks, encoder)
         self.state_ = learn_choosing(
-            settings, Ys, masks, X_init=X_init, progress=progress, callback=callback
+            settings, Ys, masks, X_init=X_init, progress=progress, callback=callback, rate=rate
         )
         return self
 

@@ -240,6 +240,12 @@ def local_pace(y: np.ndarray, t: int, rate: float | None = None) -> float:
     return float(np.mean(frame_steps(y[low : low + width], k)) / np.mean(frame_steps(y, k)))
 
 
+def rests_at_end(y: np.ndarray, rate: float | None = None) -> bool:
+    """Whether the training poses ``y (T, D)`` come to rest at their end (issue 31): over the
+    last `REST_SECONDS` they move at under `REST_PACE` of their pace (`local_pace`)."""
+    return local_pace(y, len(y) - 1, rate) < REST_PACE
+
+
 def mean_generation(model, x_start: np.ndarray, n_steps: int = 1000, tail: int = 500) -> np.ndarray:
     """The poses (the map's mean) of the last ``tail`` of ``n_steps`` mean-predicted latent
     points from ``x_start`` (the last ``order`` latents of a training sequence)."""

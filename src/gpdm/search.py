@@ -272,7 +272,7 @@ def _fit_and_score(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            model = GPDM(**{**base, **combo}).fit(list(split.train))
+            model = GPDM(**{**base, **combo}).fit(list(split.train), rate=scoring.rate)
             record.update(converged=bool(model.converged_), n_iter=model.n_iter_)
             record.update(_scores(model, split, scoring))
         except FIT_ERRORS as exc:
@@ -597,7 +597,7 @@ def search(
         best = {k: winner[k] for k in combos[ordered.index(winner)]}
     model = None
     if refit and best is not None:
-        model = GPDM(**{**base, **best}).fit(list(split.every))
+        model = GPDM(**{**base, **best}).fit(list(split.every), rate=scoring.rate)
     names = tuple(dict.fromkeys(k for c in combos for k in c))
     return SearchResult(ordered, name, names, best, model)
 
@@ -609,9 +609,11 @@ def fit_each(
     n_jobs: int = 1,
     scheduler=None,
     done: Callable[[int, GPDM], None] | None = None,
+    rate: float | None = None,
 ) -> list[GPDM]:
     """One model per sequence of ``Ys``, all with ``settings``, fitted in parallel as
-    `search`'s fits are; ``done(i, model)`` is called as each one finishes."""
+    `search`'s fits are; ``done(i, model)`` is called as each one finishes. ``rate``: the
+    sequences' frames per second, for the fits' dynamics choice (`GPDM.fit`)."""
     sequences = [as_sequences(Y, f"Ys[{i}]")[0] for i, Y in enumerate(Ys)]
     base = dict(settings or {})
     try:
@@ -627,12 +629,14 @@ def fit_each(
             done(i, model)
 
     with engine(n_jobs, scheduler) as worker:
-        tasks = [(_indexed_fit, (i, Y, base)) for i, Y in enumerate(sequences)]
+        tasks = [(_indexed_fit, (i, Y, base, rate)) for i, Y in enumerate(sequences)]
         _run(tasks, worker, finished)
     return [models[i] for i in range(len(sequences))]
 
 
-def _indexed_fit(i: int, Y: np.ndarray, settings: dict, worker: bool) -> tuple[int, GPDM]:
+def _indexed_fit(
+    i: int, Y: np.ndarray, settings: dict, rate: float | None, worker: bool
+) -> tuple[int, GPDM]:
     if worker:
         _one_thread_per_worker()
-    return i, GPDM(**settings).fit(Y)
+    return i, GPDM(**settings).fit(Y, rate=rate)
