@@ -90,7 +90,7 @@ def run(trial: str, learning: str, max_iter: int | None, subsample: int, frames)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", gpdm.JitterWarning)
-        model = gpdm.GPDM(**settings).fit(Y)
+        model = gpdm.GPDM(**settings).fit(Y, rate=rate)
     seconds = time.perf_counter() - start
     generated = mean_generation(model, model.X_[0][-1], N_STEPS, TAIL)
     return {
