@@ -829,10 +829,10 @@ def _unidentified_width(learnings: dict, missing_walker: list[str]) -> list[str]
     return [
         "",
         f"For {listing(off)}, α1 and α2 both ended at the box, so CLS(α) = {ours} is "
-        "1/√α2 at the box's lower end, not an estimate. With the RBF's scale α1 at the box the "
+        "the inverse square root of α2 at the box's lower end, not an estimate. With the RBF's scale α1 at the box the "
         "dynamics are linear plus noise; the likelihood then no longer depends on the RBF's "
-        "inverse width α2, while the improper 1/θ prior of the published learnings "
-        "(−ln p(α2) = ln α2, the reference's) keeps lowering the objective as α2 falls, so α2 "
+        "inverse width α2, while the improper prior of the published learnings "
+        "(the reference's −ln p(α2) = ln α2) keeps lowering the objective as α2 falls, so α2 "
         "runs to the box. The same prior pulls α1 down once the data do not need the RBF: the "
         "Monte Carlo EM scores the dynamics on HMC samples of the latents, whose steps carry "
         "the dynamics noise (SNR(α) above), and a linear map explains those as well. TPAMI's "
