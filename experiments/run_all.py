@@ -829,7 +829,8 @@ def _unidentified_width(learnings: dict, missing_walker: list[str]) -> list[str]
     return [
         "",
         f"For {listing(off)}, α1 and α2 both ended at the box, so CLS(α) = {ours} is "
-        "the inverse square root of α2 at the box's lower end, not an estimate. With the RBF's scale α1 at the box the "
+        "the inverse square root of α2 at the box's lower end, not an estimate. With the RBF's "
+        "scale α1 at the box the "
         "dynamics are linear plus noise; the likelihood then no longer depends on the RBF's "
         "inverse width α2, while the improper prior of the published learnings "
         "(the reference's −ln p(α2) = ln α2) keeps lowering the objective as α2 falls, so α2 "
