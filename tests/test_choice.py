@@ -12,7 +12,7 @@ import gpdm
 from gpdm import choice, scores
 from gpdm.cli import load_file
 from gpdm.errors import InputError
-from gpdm.report import format_info
+from gpdm.report import fit_summary, format_info
 from gpdm.settings import HELD_ALPHA, Settings
 
 
@@ -110,6 +110,10 @@ def test_the_choice_is_saved_and_shown(Y, tmp_path, monkeypatch):
     text = format_info(load_file(str(path)), str(path))
     assert "dynamics: α held at (0.009, 0.2, 0.001, 1000000.0) (dynamics_choice='tpami')" in text
     assert "scores: learned inf, held 1.5, tpami 0.7" in text
+    summary = fit_summary(model, [Y], 1.0)
+    assert summary.endswith(
+        "dynamics_choice 'tpami' kept of learned, held, tpami (gpdm info shows their scores)"
+    )
     with zipfile.ZipFile(path) as archive:
         meta = json.loads(archive.read("gpdm.json"))
     assert meta["format_version"] == 5 and meta["fit"]["choice"][0] == ["learned", None]

@@ -21,11 +21,18 @@ def fit_summary(model, Ys: list[np.ndarray], seconds: float) -> str:
     frames = "+".join(str(len(Y)) for Y in Ys)
     first = model.history_[0] if len(model.history_) else model.value_
     status = "converged" if model.converged_ else f"stopped: {model.message_}"
+    tried = model.state_.fit.choice
+    chosen = (
+        f"; dynamics_choice {model.state_.settings.dynamics_choice!r} kept of "
+        f"{', '.join(name for name, _ in tried)} (gpdm info shows their scores)"
+        if tried is not None and len(tried) > 1
+        else ""
+    )
     return (
         f"fitted a {model.latent_dim}-D GPDM ({model.dynamics or 'no'} dynamics, order "
         f"{model.order}) to {len(Ys)} sequence(s) of {frames} frames x {Ys[0].shape[1]} "
         f"channels in {seconds:.1f} s: {model.n_iter_} iterations, objective {first:.2f} -> "
-        f"{model.value_:.2f} ({status})"
+        f"{model.value_:.2f} ({status}){chosen}"
     )
 
 
