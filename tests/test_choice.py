@@ -12,6 +12,7 @@ import gpdm
 from gpdm import choice, scores
 from gpdm.cli import load_file
 from gpdm.errors import InputError
+from gpdm.linalg import CholeskyError
 from gpdm.report import fit_summary, format_info
 from gpdm.settings import HELD_ALPHA, Settings
 
@@ -86,6 +87,22 @@ def test_auto_keeps_the_first_good_candidate_else_the_best(Y, monkeypatch, figur
     np.testing.assert_allclose(model.X_[0], direct.X_[0], rtol=1e-10, atol=1e-12)
     np.testing.assert_array_equal(model.alpha_, direct.alpha_)
     assert model.get_params()["dynamics_choice"] is None  # the constructor's setting stays
+
+
+def test_a_candidate_that_fails_numerically_leaves_the_others(Y, monkeypatch):
+    real = choice.learn
+
+    def failing(settings, *args, **kwargs):
+        if settings.dynamics_choice == "held":
+            raise CholeskyError("not positive definite")
+        return real(settings, *args, **kwargs)
+
+    given = iter([3.0, 0.5])
+    monkeypatch.setattr(choice, "learn", failing)
+    monkeypatch.setattr(choice, "generation_score", lambda state, rate: next(given))
+    model = gpdm.GPDM(max_iter=15).fit(Y)
+    assert model.state_.fit.choice == (("learned", 3.0), ("held", np.inf), ("tpami", 0.5))
+    assert model.state_.settings.dynamics_choice == "tpami"
 
 
 def test_a_sequence_too_short_for_the_check_learns_alpha_with_a_warning(Y):

@@ -15,10 +15,12 @@ data and at its pace); when none is, the one with the lowest score (the earlier 
 state's settings name the candidate, and its `gpdm.state.FitInfo` holds the scores of those
 fitted.
 
-A training sequence that rests at its end (`gpdm.scores.rests_at_end`: its last 0.3 s move
-at under half its pace, as a golf swing that ends standing) may rest there: a generation from
-it that comes to rest near the data is good. A sequence too short for the check (no two
-frames 0.1 s apart) leaves α learned, with a warning.
+A candidate after the first whose fit fails numerically (a kernel matrix that cannot be
+factorised) scores infinity and the others stand. A training sequence that rests at its end
+(`gpdm.scores.rests_at_end`: its last 0.3 s move at under half its pace, as a golf swing that
+ends standing) may rest there: a generation from it that comes to rest near the data is good.
+A sequence too short for the check (no two frames 0.1 s apart) leaves α learned, with a
+warning.
 """
 
 from __future__ import annotations
@@ -79,14 +81,13 @@ def learn_choosing(
         named = (
             settings.replace(dynamics_choice=name) if settings.method == "well_posed" else settings
         )
-        state = learn(
-            named,
-            Ys,
-            masks,
-            X_init=X_init,
-            progress=progress,
-            callback=callback,
-        )
+        try:
+            state = learn(named, Ys, masks, X_init=X_init, progress=progress, callback=callback)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            if not tried:  # the first candidate's failure is the fit's
+                raise
+            tried.append((name, np.inf))  # a numerical failure: not good, the others stand
+            continue
         if len(candidates) == 1:
             return state
         tried.append((name, generation_score(state, rate)))
