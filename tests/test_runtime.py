@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -120,3 +125,31 @@ def test_overlapping_calls_in_two_threads_restore_the_limit(two_blas_threads):
         after = _blas_threads()  # both returned, their threads still alive
     assert all(n == 2 for n in after) and all(n == 2 for n in _blas_threads())
     assert all(n == 1 for n in in_a) and all(n == 1 for n in in_b)
+
+
+def test_the_limit_covers_scipys_blas_in_a_process_that_has_not_loaded_it():
+    """gpdm's factorisations use scipy's LAPACK, whose OpenBLAS is a library of its own beside
+    numpy's; the limit is set on the libraries loaded when it is taken, so the first call must
+    load scipy's before it (loaded later, inside the call, its default threads made fits
+    10-20 times slower on a busy machine: docs/research/threads.md). A fresh interpreter with
+    two BLAS threads, where ``import gpdm`` has not loaded scipy's LAPACK."""
+    code = (
+        "import json, gpdm\n"
+        "from threadpoolctl import threadpool_info\n"
+        "from gpdm.runtime import compute\n"
+        "blas = lambda: {p['filepath']: p['num_threads'] for p in threadpool_info()"
+        " if p['user_api'] == 'blas'}\n"
+        "before = blas()\n"
+        "inside = compute(blas)()\n"
+        "print(json.dumps([before, inside, blas()]))\n"
+    )
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "2"}
+    env.pop("GPDM_BLAS_THREADS", None)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    before, inside, after = json.loads(out.stdout.splitlines()[-1])
+    assert not any("scipy" in Path(path).parent.name for path in before), before
+    assert any("scipy" in Path(path).parent.name for path in inside), inside  # loaded, limited
+    assert all(n == 1 for n in inside.values()), inside
+    assert all(n == 2 for n in after.values()), after

@@ -62,6 +62,7 @@ class _SharedBlasLimit:
         """Run the block under a limit of ``threads`` BLAS threads, or the one already set."""
         with self._lock:
             if self._active == 0:
+                _load_lapack()  # so that the limit covers scipy's BLAS too
                 limit = functools.partial(threadpool_limits, limits=threads, user_api="blas")
                 self._held.enter_context(_held_by_own_thread(limit))
             self._active += 1
@@ -72,6 +73,18 @@ class _SharedBlasLimit:
                 self._active -= 1
                 if self._active == 0:
                     self._held.close()
+
+
+def _load_lapack() -> None:
+    """Load scipy's LAPACK (and with it scipy's OpenBLAS, a library of its own beside numpy's).
+
+    threadpoolctl limits the BLAS libraries loaded when the limit is set. gpdm's host
+    factorisations (`gpdm.linalg`) import scipy's LAPACK on first use, inside the first call;
+    loaded after the limit, its OpenBLAS kept its default threads for that whole call, and on
+    a busy machine those threads and XLA's, waiting on them, made a fit 10-20 times slower
+    (docs/research/threads.md).
+    """
+    import scipy.linalg.lapack  # noqa: F401
 
 
 @contextlib.contextmanager
