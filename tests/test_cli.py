@@ -500,6 +500,17 @@ def test_generation_check_names_what_went_wrong_and_what_to_try(work):
     assert "refit with the default learning" in warning and "--dynamics-choice" not in warning
 
 
+def test_generation_check_of_too_few_frames_warns_and_does_not_raise(work):
+    """At 120 Hz the pace compares frames 12 apart: ten generated frames hold no such pair,
+    so the check says it cannot measure them (a warning after the files are written), and
+    raises nothing."""
+    model = load_file(work / "w.gpdm").model
+    reference = scores.training_poses(model.state_)
+    summary, warning = report.generation_check(model, reference, reference[0][:10], rate=120.0)
+    assert "pace nan" in summary
+    assert warning.startswith("the generated motion cannot be measured against the training")
+
+
 def test_generation_check_says_where_the_training_motion_rests(work):
     """Coming to rest near the data where the training motion itself rests (a golf swing
     ends standing: its last 0.3 s at under half its pace) is said to be what the motion does

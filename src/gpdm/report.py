@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from . import scores
+from .errors import InputError
 from .kernels import DynamicsKernel
 from .priors import SCALE_LOG_SD, WIDTH_LOG_SD
 from .settings import HELD_ALPHA
@@ -64,8 +65,11 @@ def generation_check(
     `gpdm.scores.REST_PACE`: the end of a motion that does not repeat, such as a swing), is
     said to do what the training motion does there rather than blamed on the dynamics.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        figures = scores.near_and_pace(generated, reference, rate)
+    try:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            figures = scores.near_and_pace(generated, reference, rate)
+    except InputError:  # no two frames 0.1 s apart to compare: not measured
+        figures = {"near": math.nan, "pace": math.nan}
     pace, near = figures["pace"], figures["near"]
     summary = (
         f"over the last {len(generated)} frames: pace {pace:.2f} of the training motion's, "
