@@ -135,6 +135,11 @@ def _read_sources(paths: list[str], asf: str | None, subsample: int) -> list[Sou
     return [files.read_input(p, asf).subsample(subsample) for p in paths]
 
 
+def _rate(sources: list[Source]) -> float | None:
+    """The frames per second of motion inputs (after ``--subsample``); None for pose matrices."""
+    return sources[0].motion.fps if sources[0].motion is not None else None
+
+
 def _encode(sources: list[Source], encoding: str, root_rotation: str):
     """``(Y list, encoder or None, channels or None)`` for motion or pose-matrix inputs."""
     kinds = {s.motion is not None for s in sources}
@@ -443,8 +448,7 @@ def _fit(args: argparse.Namespace) -> int:
     sources = _read_sources(motions, asf, args.subsample)
     Ys, encoder, channels = _encode(sources, args.encoding, args.root_rotation)
     masks = _fit_masks(args.missing, Ys, encoder)
-    rate = sources[0].motion.fps if encoder is not None else None
-    model, seconds = run_fit(Ys, missing=masks, rate=rate, **_settings(args))
+    model, seconds = run_fit(Ys, missing=masks, rate=_rate(sources), **_settings(args))
     save_model(out, model.state_, encoder, channels, extra={"subsample": args.subsample})
     print(report.fit_summary(model, Ys, seconds))
     print(f"wrote {out}; see it with: gpdm info {out}")
@@ -502,7 +506,7 @@ def _fit_each(args: argparse.Namespace) -> int:
             n_jobs=args.jobs,
             scheduler=args.scheduler,
             done=done,
-            rate=sources[0].motion.fps if encoded[0][1] is not None else None,
+            rate=_rate(sources),
         )
     finally:
         bar.close()
@@ -538,7 +542,7 @@ def _search(args: argparse.Namespace) -> int:
         horizon=args.horizon,
         window=args.window,
         gap=args.gap,
-        rate=sources[0].motion.fps if encoder is not None else None,
+        rate=_rate(sources),
         settings={k: v for k, v in _settings(args).items() if k not in grid},
         n_jobs=args.jobs,
         scheduler=args.scheduler,
