@@ -69,12 +69,12 @@ def one(N: int, M: int, reps: int) -> dict:
         consts = [jnp.asarray(a) for a in (alpha, beta, np.ones(D))]
         Yj = jnp.asarray(Y)
         start = time.perf_counter()
-        jax.block_until_ready(_value_and_grad(theta, *consts, Yj, s, p))
+        jax.block_until_ready(_value_and_grad(theta, *consts, Yj, None, s, p))
         compile_s = time.perf_counter() - start
         times = []
         for _ in range(reps):
             start = time.perf_counter()
-            jax.block_until_ready(_value_and_grad(theta, *consts, Yj, s, p))
+            jax.block_until_ready(_value_and_grad(theta, *consts, Yj, None, s, p))
             times.append(time.perf_counter() - start)
     return {"N": N, "M": M, "s": float(np.median(times)), "compile_s": compile_s, "mb": peak_mb()}
 
