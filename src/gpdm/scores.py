@@ -137,13 +137,19 @@ def frame_steps(P: np.ndarray, stride: int = 1) -> np.ndarray:
     return np.linalg.norm(P[stride : stride + n] - P[:n], axis=1)
 
 
-def stride(rate: float | None = None) -> int:
-    """The frames `pace` looks across at ``rate`` frames per second: ``round(0.1 s x rate)``,
-    at least 1 (`DEFAULT_RATE` when None)."""
+def frames(seconds: float, rate: float | None = None) -> int:
+    """``round(seconds x rate)``: the frames in ``seconds`` at ``rate`` frames per second
+    (`DEFAULT_RATE` when None)."""
     rate = DEFAULT_RATE if rate is None else float(rate)
     if not (math.isfinite(rate) and rate > 0):
         raise InputError(f"rate: expected a positive frame rate in frames per second, got {rate}")
-    return max(1, round(PACE_SECONDS * rate))
+    return round(seconds * rate)
+
+
+def stride(rate: float | None = None) -> int:
+    """The frames `pace` looks across at ``rate`` frames per second: ``round(0.1 s x rate)``,
+    at least 1 (`DEFAULT_RATE` when None)."""
+    return max(1, frames(PACE_SECONDS, rate))
 
 
 #: entries of the generated-by-training distance matrix `nearest_distances` holds at a time
@@ -235,7 +241,7 @@ def local_pace(y: np.ndarray, t: int, rate: float | None = None) -> float:
     rests at its end when this is under `REST_PACE` at its last frame (a golf swing ends
     standing)."""
     k = stride(rate)
-    width = max(k + 1, round(REST_SECONDS * (DEFAULT_RATE if rate is None else rate)))
+    width = max(k + 1, frames(REST_SECONDS, rate))
     low = min(max(t - width // 2, 0), max(len(y) - width, 0))
     return float(np.mean(frame_steps(y[low : low + width], k)) / np.mean(frame_steps(y, k)))
 
